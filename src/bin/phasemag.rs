@@ -11,7 +11,7 @@ use phasemag::gpu::Gpu;
 use phasemag::magnify::driver::magnify_range;
 use phasemag::magnify::{MagnifyParams, Temporal};
 use phasemag::metrics;
-use phasemag::pyramid::{Depth, Pyramid, PyramidSpec};
+use phasemag::pyramid::{Depth, Pad, PadMode, Pyramid, PyramidSpec};
 use phasemag::track::centroid::{CentroidOptions, CentroidTracker, Polarity, ThresholdMode};
 use phasemag::track::klt::{KltOptions, KltTracker};
 use phasemag::track::phase::{PhaseOptions, PhaseTracker};
@@ -92,12 +92,15 @@ struct MagnifyArgs {
     /// Orientations K (2..16; default 4 for octave, 8 otherwise).
     #[arg(long, help_heading = "Pyramid")]
     orientations: Option<usize>,
-    /// Pyramid height in octaves (default: floor(log2(min(H, W))) − 2; "max" = deepest with support).
+    /// Pyramid height in octaves: auto (floor(log2(min(H, W))) − 2), max (deepest with
+    /// support), a number, or +N (N octaves over auto; pad small frames for room).
     #[arg(long, help_heading = "Pyramid")]
     depth: Option<String>,
     /// Keep the high-pass residual (the reference method drops it).
     #[arg(long, help_heading = "Pyramid")]
     keep_highpass: bool,
+    #[command(flatten)]
+    pad: PadArgs,
     /// Amplitude-weighted phase blur σ in pixels of each band (0 = off).
     #[arg(long, default_value_t = 0.0, help_heading = "Magnification")]
     sigma: f64,
@@ -225,15 +228,27 @@ fn parse_range(s: &str) -> std::result::Result<std::ops::Range<usize>, String> {
 }
 
 fn parse_depth(s: Option<&str>) -> Result<Depth> {
-    match s {
-        None | Some("auto") | Some("reference") => Ok(Depth::Reference),
-        Some("max") => Ok(Depth::Max),
-        Some(n) => n.parse::<usize>().map(Depth::Levels).map_err(|_| {
-            Error::param(
-                "depth",
-                format!("expected auto, max or a number, got {n:?}"),
-            )
-        }),
+    s.map(str::parse).unwrap_or(Ok(Depth::Reference))
+}
+
+#[derive(Args, Debug, Clone)]
+struct PadArgs {
+    /// Pad frames before the pyramid: reflect (half-sample mirror), zero, or none (the
+    /// reference method); cropped back on output.
+    #[arg(long, default_value = "none", help_heading = "Pyramid")]
+    pad: PadMode,
+    /// Margin per side in px (default: 16 px, or more so the padded frame's reference depth
+    /// holds the requested --depth, then the next FFT-friendly size).
+    #[arg(long, help_heading = "Pyramid")]
+    pad_px: Option<usize>,
+}
+
+impl PadArgs {
+    fn pad(&self) -> Pad {
+        Pad {
+            mode: self.pad,
+            margin_px: self.pad_px,
+        }
     }
 }
 
@@ -255,6 +270,7 @@ fn base_params(
         kind: pyramid.into(),
         orientations,
         depth: parse_depth(depth)?,
+        pad: Pad::default(),
     };
     p.sigma = sigma;
     p.temporal = match temporal {
@@ -286,6 +302,7 @@ impl MagnifyArgs {
         p.attenuate = self.attenuate;
         p.reference = self.reference;
         p.keep_highpass = self.keep_highpass;
+        p.pyramid.pad = self.pad.pad();
         p.state_budget_bytes = self.max_state_mib.saturating_mul(1 << 20);
         p.validate()?;
         Ok(p)
@@ -916,6 +933,7 @@ fn bench(
         kind: pyramid.into(),
         orientations,
         depth: Depth::Reference,
+        pad: Pad::default(),
     };
     p.temporal = match temporal {
         TemporalArg::Ideal => Temporal::Ideal,

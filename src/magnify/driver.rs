@@ -80,7 +80,7 @@ pub fn magnify_range(
     }
     let reference = read(params.reference)?;
     let (w, h) = (reference.width, reference.height);
-    let bank = crate::pyramid::FilterBank::new(h, w, &params.pyramid)?;
+    let (bank, _) = crate::pyramid::FilterBank::for_frame(h, w, &params.pyramid)?;
     let passes = super::plan_group_passes(
         &bank,
         params,

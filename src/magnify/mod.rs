@@ -245,9 +245,9 @@ impl Magnifier {
         params: &MagnifyParams,
         clip_len: usize,
     ) -> Result<MemoryEstimate> {
-        let bank = FilterBank::new(height, width, &params.pyramid)?;
+        let (bank, _) = FilterBank::for_frame(height, width, &params.pyramid)?;
         let coefs = bank.band_coefficients() as u64;
-        let full = (height * width) as u64;
+        let full = (bank.height * bank.width) as u64;
         let pyramid = coefs * (8 + 8 + 4) + full * (4 + 4 + 8 + 8 + 4);
         let phase = coefs * (8 + 4) + if params.sigma > 0.0 { coefs * 8 } else { 0 };
         let temporal_state = match params.temporal {
@@ -296,7 +296,7 @@ impl Magnifier {
         with_residual: bool,
     ) -> Result<Magnifier> {
         params.validate()?;
-        let bank = FilterBank::new(height, width, &params.pyramid)?;
+        let (bank, plan) = FilterBank::for_frame(height, width, &params.pyramid)?;
         let n_groups = crate::pyramid::gpu::level_shapes(&bank).len();
         let active = active.unwrap_or_else(|| vec![true; n_groups]);
         if active.len() != n_groups {
@@ -334,7 +334,7 @@ impl Magnifier {
                 ));
             }
         }
-        let pyr = GpuPyramid::new(gpu, fft, &bank, params.keep_highpass)?;
+        let pyr = GpuPyramid::new(gpu, fft, &bank, params.keep_highpass, Some(&plan))?;
         let (nsec, sos, bins) = match params.temporal {
             Temporal::Butterworth { order } => {
                 let bw = Butterworth::bandpass(order, params.fps, params.band.0, params.band.1)?;

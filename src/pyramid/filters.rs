@@ -107,8 +107,49 @@ pub enum Depth {
     /// Explicit `ht` (octaves); may exceed the reference rule as long as every band keeps at
     /// least one non-zero coefficient (besides DC), else [`FilterBank::new`] fails.
     Levels(usize),
+    /// The reference rule plus this many octaves (`+N` on the command line); the frame may need
+    /// padding ([`crate::pyramid::pad`]) for the coarsest bands to keep support.
+    Extra(usize),
     /// The largest `ht` for which every band keeps support.
     Max,
+}
+
+impl std::str::FromStr for Depth {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        let s = s.trim();
+        match s {
+            "auto" | "reference" | "ref" => Ok(Depth::Reference),
+            "max" => Ok(Depth::Max),
+            _ => {
+                let bad = || {
+                    Error::param(
+                        "depth",
+                        format!(
+                            "expected auto, max, a number of octaves (6) or extra octaves over \
+                             the reference rule (+2), got {s:?}"
+                        ),
+                    )
+                };
+                if let Some(extra) = s.strip_prefix('+').or_else(|| s.strip_prefix("ref+")) {
+                    extra.parse().map(Depth::Extra).map_err(|_| bad())
+                } else {
+                    s.parse().map(Depth::Levels).map_err(|_| bad())
+                }
+            }
+        }
+    }
+}
+
+impl std::fmt::Display for Depth {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Depth::Reference => write!(f, "ref"),
+            Depth::Levels(n) => write!(f, "{n}"),
+            Depth::Extra(n) => write!(f, "ref+{n}"),
+            Depth::Max => write!(f, "max"),
+        }
+    }
 }
 
 /// What to build: bank, orientations, depth.
@@ -120,6 +161,9 @@ pub struct PyramidSpec {
     pub orientations: Option<usize>,
     /// Pyramid height.
     pub depth: Depth,
+    /// Padding of the frame before the pyramid ([`crate::pyramid::pad`]).
+    #[serde(default)]
+    pub pad: crate::pyramid::pad::Pad,
 }
 
 impl PyramidSpec {
@@ -129,6 +173,7 @@ impl PyramidSpec {
             kind,
             orientations: None,
             depth: Depth::Reference,
+            pad: Default::default(),
         }
     }
 
@@ -625,6 +670,7 @@ impl FilterBank {
                 ))
             }
             Depth::Levels(n) => n,
+            Depth::Extra(n) => reference_height(height, width) + n,
             Depth::Max => max_height(height, width, spec.kind, kk).ok_or_else(|| {
                 Error::param(
                     "depth",
@@ -636,6 +682,28 @@ impl FilterBank {
             })?,
         };
         Self::build(height, width, spec.kind, kk, ht)
+    }
+
+    /// The bank for `height × width` frames padded as `spec.pad` asks: built on the padded grid
+    /// with the depth resolved against the frame itself (so `ref+2` means two octaves more than
+    /// the frame's own reference rule). Without padding this is [`FilterBank::new`].
+    pub fn for_frame(
+        height: usize,
+        width: usize,
+        spec: &PyramidSpec,
+    ) -> Result<(FilterBank, crate::pyramid::pad::PadPlan)> {
+        let plan = crate::pyramid::pad::PadPlan::new(height, width, spec)?;
+        if !plan.is_padded() {
+            let bank = FilterBank::new(height, width, spec)?;
+            let plan = crate::pyramid::pad::PadPlan::none(height, width, bank.octaves);
+            return Ok((bank, plan));
+        }
+        let inner = PyramidSpec {
+            depth: Depth::Levels(plan.octaves.max(1)),
+            ..*spec
+        };
+        let bank = FilterBank::new(plan.padded_height, plan.padded_width, &inner)?;
+        Ok((bank, plan))
     }
 
     fn build(
@@ -717,7 +785,7 @@ impl FilterBank {
                         format!(
                             "a {ht}-octave {} pyramid on {height}×{width} px leaves band \
                              (level {level}, orientation {k}) without support; the largest \
-                             usable height is {}",
+                             usable height is {} (or pad the frame: --pad reflect)",
                             kind.name(),
                             max_height(height, width, kind, kk).unwrap_or(0)
                         ),

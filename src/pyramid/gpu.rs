@@ -12,6 +12,7 @@ use std::sync::Arc;
 use bytemuck::{Pod, Zeroable};
 
 use super::filters::FilterBank;
+use super::pad::PadPlan;
 use crate::error::Result;
 use crate::fft::{BoundFft, Direction, FftEngine, Images};
 use crate::gpu::{Access, Batch, Bindings, Gpu, GpuBuffer, Kernel};
@@ -46,14 +47,38 @@ pub struct BandParams {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct FrameParams {
-    /// Pixels.
+    /// Elements the dispatch covers (padded grid; frame pixels for the store).
     pub n: u32,
     /// Dispatch grid x extent (workgroups).
     pub grid_x: u32,
-    /// Padding.
-    pub pad0: u32,
-    /// Padding.
-    pub pad1: u32,
+    /// Padded grid columns.
+    pub full_w: u32,
+    /// Frame rows.
+    pub inner_h: u32,
+    /// Frame columns.
+    pub inner_w: u32,
+    /// Rows above the frame.
+    pub top: u32,
+    /// Columns left of the frame.
+    pub left: u32,
+    /// 0 none, 1 zero, 2 reflect.
+    pub pad_mode: u32,
+}
+
+impl FrameParams {
+    fn new(n: usize, grid_x: u32, plan: &PadPlan) -> FrameParams {
+        let [full_w, inner_h, inner_w, top, left, pad_mode] = plan.gpu_fields();
+        FrameParams {
+            n: n as u32,
+            grid_x,
+            full_w,
+            inner_h,
+            inner_w,
+            top,
+            left,
+            pad_mode,
+        }
+    }
 }
 
 /// A group of bands stored and transformed together on the GPU: the bands of one level whose
@@ -111,6 +136,7 @@ pub(crate) fn element_kernel(
 pub struct GpuPyramid {
     height: usize,
     width: usize,
+    plan: PadPlan,
     levels: Vec<Level>,
     frame_in: GpuBuffer,
     frame_out: GpuBuffer,
@@ -124,7 +150,9 @@ pub struct GpuPyramid {
     k_clear: Arc<Kernel>,
     frame_in_bind: Bindings,
     frame_out_bind: Bindings,
+    store_bind: Bindings,
     frame_groups: [u32; 3],
+    store_groups: [u32; 3],
     forward: BoundFft,
     inverse: BoundFft,
     _keep: Vec<GpuBuffer>,
@@ -184,16 +212,32 @@ pub fn level_shapes(bank: &FilterBank) -> Vec<LevelShape> {
 
 impl GpuPyramid {
     /// Upload the bank's filters and make every buffer, kernel and binding for this frame size.
+    /// `plan` places the frame in the bank's (padded) grid: `frame_in` and `frame_out` are
+    /// frame-sized, the spectra grid-sized (`None` = no padding).
     pub fn new(
         gpu: &Gpu,
         fft: &FftEngine,
         bank: &FilterBank,
         keep_highpass: bool,
+        plan: Option<&PadPlan>,
     ) -> Result<GpuPyramid> {
         let (h, w) = (bank.height, bank.width);
+        let plan = plan
+            .copied()
+            .unwrap_or_else(|| PadPlan::none(h, w, bank.octaves));
+        if (plan.padded_height, plan.padded_width) != (h, w) {
+            return Err(crate::error::Error::param(
+                "pad",
+                format!(
+                    "padding plan for a {}×{} grid given with a {h}×{w} bank",
+                    plan.padded_height, plan.padded_width
+                ),
+            ));
+        }
         let n = h * w;
-        let frame_in = gpu.buffer("frame in", (n * 4) as u64)?;
-        let frame_out = gpu.buffer("frame out", (n * 4) as u64)?;
+        let inner = plan.height * plan.width;
+        let frame_in = gpu.buffer("frame in", (inner * 4) as u64)?;
+        let frame_out = gpu.buffer("frame out", (inner * 4) as u64)?;
         let spectrum = gpu.buffer("spectrum", (n * 8) as u64)?;
         let acc = gpu.buffer("collapse accumulator", (n * 8) as u64)?;
         // Residual gain in FFT order: lo² (+ hi²).
@@ -228,14 +272,9 @@ impl GpuPyramid {
         let k_store = fk(2, "frame store")?;
         let k_clear = fk(3, "collapse clear")?;
         let (frame_groups, gx) = gpu.grid((n as u64).div_ceil(WG_X as u64))?;
-        let fp = gpu.buffer_from(
-            "frame params",
-            &[FrameParams {
-                n: n as u32,
-                grid_x: gx,
-                ..Default::default()
-            }],
-        )?;
+        let fp = gpu.buffer_from("frame params", &[FrameParams::new(n, gx, &plan)])?;
+        let (store_groups, gx_s) = gpu.grid((inner as u64).div_ceil(WG_X as u64))?;
+        let fps = gpu.buffer_from("store params", &[FrameParams::new(inner, gx_s, &plan)])?;
         let frame_in_bind = gpu.bind(
             &k_load,
             [
@@ -254,6 +293,16 @@ impl GpuPyramid {
                 (&acc).into(),
                 (&frame_out).into(),
                 (&fp).into(),
+            ],
+        )?;
+        let store_bind = gpu.bind(
+            &k_store,
+            [
+                (&spectrum).into(),
+                (&resid).into(),
+                (&acc).into(),
+                (&frame_out).into(),
+                (&fps).into(),
             ],
         )?;
         let band_acc = [
@@ -335,8 +384,9 @@ impl GpuPyramid {
             });
         }
         Ok(GpuPyramid {
-            height: h,
-            width: w,
+            height: plan.height,
+            width: plan.width,
+            plan,
             levels,
             frame_in,
             frame_out,
@@ -350,16 +400,23 @@ impl GpuPyramid {
             k_clear,
             frame_in_bind,
             frame_out_bind,
+            store_bind,
             frame_groups,
+            store_groups,
             forward,
             inverse,
-            _keep: vec![resid, fp],
+            _keep: vec![resid, fp, fps],
         })
     }
 
-    /// Frame rows.
+    /// Frame rows (the frame, not the padded grid).
     pub fn height(&self) -> usize {
         self.height
+    }
+
+    /// Where the frame sits in the padded grid.
+    pub fn pad_plan(&self) -> &PadPlan {
+        &self.plan
     }
 
     /// Frame columns.
@@ -382,12 +439,13 @@ impl GpuPyramid {
         &self.levels[l].out
     }
 
-    /// The real input frame buffer (`f32`, row-major H×W).
+    /// The real input frame buffer (`f32`, row-major H×W of the frame, unpadded).
     pub fn frame_in(&self) -> &GpuBuffer {
         &self.frame_in
     }
 
-    /// The real output frame buffer (`f32`, row-major H×W) written by the collapse.
+    /// The real output frame buffer (`f32`, row-major H×W of the frame, unpadded) written by the
+    /// collapse.
     pub fn frame_out(&self) -> &GpuBuffer {
         &self.frame_out
     }
@@ -403,7 +461,7 @@ impl GpuPyramid {
             + self.frame_out.size()
             + self.spectrum.size()
             + self.acc.size()
-            + (self.height * self.width * 4) as u64
+            + (self.plan.padded_height * self.plan.padded_width * 4) as u64
     }
 
     /// Record the build: frame_in → spectrum → every level's coefficients.
@@ -448,7 +506,7 @@ impl GpuPyramid {
         }
         batch.stage("collapse: frame FFT");
         self.inverse.encode(batch);
-        batch.dispatch(&self.k_store, &self.frame_out_bind, self.frame_groups);
+        batch.dispatch(&self.k_store, &self.store_bind, self.store_groups);
     }
 
     /// Record copies of every level's coefficients into its processed-band buffer (no phase

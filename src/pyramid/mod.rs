@@ -2,6 +2,8 @@
 //! GPU build / collapse ([`gpu`]).
 pub mod filters;
 pub mod gpu;
+pub mod pad;
 
 pub use filters::{BandFilter, BandLowpass, Crop, Depth, FilterBank, Pyramid, PyramidSpec};
 pub use gpu::GpuPyramid;
+pub use pad::{Pad, PadMode, PadPlan};

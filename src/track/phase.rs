@@ -101,7 +101,7 @@ impl PhaseMeter {
         pyramid: &PyramidSpec,
     ) -> Result<PhaseMeter> {
         let bank = FilterBank::new(height, width, pyramid)?;
-        let pyr = GpuPyramid::new(gpu, fft, &bank, false)?;
+        let pyr = GpuPyramid::new(gpu, fft, &bank, false, None)?;
         let src = shaders::compose(
             &[Const::U32("WG", WG)],
             &[shaders::COMPLEX, shaders::PHASE_TRACK],
