@@ -604,9 +604,18 @@ struct SweepArgs {
     /// Orientations K.
     #[arg(long, help_heading = "Sweep")]
     orientations: Option<usize>,
-    /// Pyramid height: auto, max or a number of octaves.
+    /// Pyramid height: auto, max, a number of octaves, or +N (N octaves over auto).
     #[arg(long, help_heading = "Sweep")]
     depth: Option<String>,
+    #[command(flatten)]
+    pad: PadArgs,
+    /// Fidelity study: filter banks to compare, e.g. "octave,half-octave" (the first is the
+    /// main one the figures show; default: --pyramid).
+    #[arg(long, help_heading = "Fidelity study")]
+    pyramids: Option<String>,
+    /// Fidelity study: depths to compare, e.g. "auto,+1,+2,max" (every bank at every depth).
+    #[arg(long, help_heading = "Fidelity study")]
+    depths: Option<String>,
     /// Phase blur σ, band pixels.
     #[arg(long, default_value_t = 0.0, help_heading = "Sweep")]
     sigma: f64,
@@ -815,7 +824,7 @@ fn sweep(a: &SweepArgs) -> Result<()> {
         }
         (None, None) => truth,
     };
-    let mp = base_params(
+    let mut mp = base_params(
         alphas[0],
         a.band,
         fps,
@@ -826,6 +835,48 @@ fn sweep(a: &SweepArgs) -> Result<()> {
         a.temporal,
         a.order,
     )?;
+    mp.pyramid.pad = a.pad.pad();
+    let banks: Vec<Pyramid> = match &a.pyramids {
+        None => vec![mp.pyramid.kind],
+        Some(list) => list
+            .split(',')
+            .map(|x| {
+                PyramidArg::from_str(x.trim(), true)
+                    .map(Pyramid::from)
+                    .map_err(|_| {
+                        Error::param(
+                            "pyramids",
+                            format!(
+                                "unknown bank {x:?}: use octave, half-octave, quarter-octave \
+                                 or smooth-half-octave"
+                            ),
+                        )
+                    })
+            })
+            .collect::<Result<_>>()?,
+    };
+    let depths: Vec<Depth> = match &a.depths {
+        None => vec![mp.pyramid.depth],
+        Some(list) => list.split(',').map(str::parse).collect::<Result<_>>()?,
+    };
+    let mut combos = Vec::new();
+    for &kind in &banks {
+        for &depth in &depths {
+            let spec = PyramidSpec {
+                kind,
+                depth,
+                ..mp.pyramid
+            };
+            if !combos.contains(&spec) {
+                combos.push(spec);
+            }
+        }
+    }
+    mp.pyramid = combos[0];
+    for c in &combos {
+        // Refuse an impossible combination before hours of sweeping.
+        phasemag::pyramid::FilterBank::for_frame(info.height, info.width, c)?;
+    }
     let roi = a
         .roi
         .as_deref()
@@ -843,6 +894,7 @@ fn sweep(a: &SweepArgs) -> Result<()> {
         wavelength: a.wavelength.or(default_wl),
         truth,
         mm_per_px: a.mm_per_px,
+        variants: combos[1..].to_vec(),
     };
     let gpu = Gpu::new()?;
     eprintln!(
@@ -875,6 +927,8 @@ fn sweep(a: &SweepArgs) -> Result<()> {
             "pyramid": format!("{:?}", a.pyramid),
             "orientations": a.orientations,
             "depth": a.depth,
+            "pad": a.pad.pad(),
+            "variants": combos.iter().map(phasemag::study::sweep::variant_label).collect::<Vec<_>>(),
             "sigma": a.sigma,
             "temporal": format!("{:?}", a.temporal),
             "denoise": a.denoise,

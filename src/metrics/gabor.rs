@@ -63,6 +63,85 @@ pub fn gabor_sweep(sigma: f64, omega0: f64, points: &[f64], shifts: &[f64]) -> V
         .collect()
 }
 
+/// Gabor model of one pyramid level: centre frequency, envelope width, and the Eq. 7 error of
+/// shifting it by given amounts.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct LevelGabor {
+    /// Level, 0 = finest.
+    pub level: usize,
+    /// Centre frequency ω₀ of the level's radial response, cycles/px (|F|²-weighted mean along
+    /// the orientation-0 axis).
+    pub omega0_cpp: f64,
+    /// Envelope width σ of the equivalent Gabor wavelet, px: `1 / (2π σ_f)` with σ_f the
+    /// frequency spread of the response (`√2 ×` the |F|²-weighted standard deviation, exact for
+    /// a Gaussian response).
+    pub sigma_px: f64,
+    /// `(shift δ in px, L1(δ) / Σ_j g(x_j))`: Eq. 7 relative to the envelope's own L1 mass
+    /// (0 = faithful, ≈2 = the shifted envelope no longer overlaps), points `x_j` every px over
+    /// ±4σ.
+    pub errors: Vec<(f64, f64)>,
+}
+
+/// The Gabor model of every level of `bank` (orientation 0) and the relative Eq. 7 error at each
+/// shift in `shifts` (px).
+pub fn level_gabor(bank: &crate::pyramid::FilterBank, shifts: &[f64]) -> Vec<LevelGabor> {
+    let (h, w) = (bank.height, bank.width);
+    let mut out = Vec::new();
+    for level in 0..bank.levels {
+        let Some(b) = bank
+            .bands
+            .iter()
+            .find(|b| b.level == level && b.orientation == 0)
+        else {
+            continue;
+        };
+        let c = &b.crop;
+        let i = (h / 2).saturating_sub(c.row0).min(c.height - 1);
+        let (mut s0, mut s1, mut s2) = (0.0, 0.0, 0.0);
+        for j in 0..c.width {
+            let f = (c.col0 as f64 + j as f64 - (w / 2) as f64) / w as f64;
+            if f <= 0.0 {
+                continue;
+            }
+            let p = b.filter[i * c.width + j].powi(2);
+            s0 += p;
+            s1 += p * f;
+            s2 += p * f * f;
+        }
+        if s0 <= 0.0 {
+            continue;
+        }
+        let mean = s1 / s0;
+        // At least the spread of one frequency bin (a level resolved by one or two samples).
+        let sd = (s2 / s0 - mean * mean)
+            .max(0.0)
+            .sqrt()
+            .max(1.0 / (w as f64 * 12f64.sqrt()));
+        let sigma_f = std::f64::consts::SQRT_2 * sd;
+        let sigma = if sigma_f > 0.0 {
+            1.0 / (std::f64::consts::TAU * sigma_f)
+        } else {
+            f64::INFINITY
+        };
+        let n = (8.0 * sigma.min(1e4)).ceil() as usize + 1;
+        let pts = centred_points(n, 1.0);
+        let mass: f64 = pts
+            .iter()
+            .map(|x| (-x * x / (2.0 * sigma * sigma)).exp())
+            .sum();
+        out.push(LevelGabor {
+            level,
+            omega0_cpp: mean,
+            sigma_px: sigma,
+            errors: shifts
+                .iter()
+                .map(|&d| (d, gabor_l1(sigma, mean, &pts, d) / mass.max(1e-300)))
+                .collect(),
+        });
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -87,6 +166,25 @@ mod tests {
         assert!((v - (1.0 - (-0.5f64).exp())).abs() < 1e-12);
         // Independent of ω₀.
         assert!((gabor_l1(1.0, 0.0, &[0.0], 1.0) - v).abs() < 1e-12);
+    }
+
+    #[test]
+    fn level_model_is_an_octave_apart() {
+        use crate::pyramid::{FilterBank, Pyramid, PyramidSpec};
+        let bank = FilterBank::new(128, 128, &PyramidSpec::new(Pyramid::Octave)).unwrap();
+        let lv = level_gabor(&bank, &[0.0, 1.0, 4.0]);
+        assert_eq!(lv.len(), bank.levels);
+        for w in lv.windows(2) {
+            let r = w[0].omega0_cpp / w[1].omega0_cpp;
+            assert!((1.8..2.2).contains(&r), "octave ratio {r}");
+            assert!(w[1].sigma_px > 1.6 * w[0].sigma_px);
+        }
+        for l in &lv {
+            assert_eq!(l.errors[0].1, 0.0);
+            assert!(l.errors[2].1 > l.errors[1].1 && l.errors[2].1 <= 2.0);
+        }
+        // Coarser levels (wider envelopes) suffer less from the same shift.
+        assert!(lv[0].errors[1].1 > lv[lv.len() - 1].errors[1].1);
     }
 
     #[test]

@@ -79,15 +79,74 @@ pub fn write_report(
     put("sweep.csv", s.as_bytes())?;
 
     // fits.csv
-    let mut s = String::from("denoise,tracker,psi,r2,slope,intercept\n");
+    let mut s = String::from("denoise,tracker,psi,r2,slope,intercept,psi_self\n");
     for f in &r.fits {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{}",
-            f.denoise, f.tracker, f.psi, f.r2, f.slope, f.intercept
+            "{},{},{},{},{},{},{}",
+            f.denoise, f.tracker, f.psi, f.r2, f.slope, f.intercept, f.psi_self
         );
     }
     put("fits.csv", s.as_bytes())?;
+
+    // fidelity.csv: every pyramid variant × enhancement × tracker; fidelity_alpha.csv per α;
+    // gabor_levels.csv: the Gabor model of each variant's levels.
+    let mut s = String::from(
+        "variant,bank,depth,pad,octaves,levels,grid_h,grid_w,denoise,tracker,psi,r2,psi_self,abs_psi_minus_1\n",
+    );
+    for v in &r.fidelity {
+        for f in &v.fits {
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                v.label,
+                v.pyramid.kind.name(),
+                v.pyramid.depth,
+                v.pyramid.pad.mode.name(),
+                v.octaves,
+                v.levels,
+                v.grid.0,
+                v.grid.1,
+                f.denoise,
+                f.tracker,
+                f.psi,
+                f.r2,
+                f.psi_self,
+                (f.psi - 1.0).abs()
+            );
+        }
+    }
+    put("fidelity.csv", s.as_bytes())?;
+    let mut s = String::from("variant,alpha,denoise,tracker,p2p_px,expected_px,ratio\n");
+    for v in &r.fidelity {
+        for x in &v.rows {
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{}",
+                v.label,
+                x.alpha,
+                x.denoise,
+                x.tracker,
+                x.p2p_px,
+                x.expected_px,
+                x.p2p_px / x.expected_px
+            );
+        }
+    }
+    put("fidelity_alpha.csv", s.as_bytes())?;
+    let mut s = String::from("variant,level,omega0_cpp,sigma_px,shift_px,l1_relative\n");
+    for v in &r.fidelity {
+        for l in &v.gabor {
+            for (d, e) in &l.errors {
+                let _ = writeln!(
+                    s,
+                    "{},{},{},{},{},{}",
+                    v.label, l.level, l.omega0_cpp, l.sigma_px, d, e
+                );
+            }
+        }
+    }
+    put("gabor_levels.csv", s.as_bytes())?;
 
     // summary.json
     let mut summary = serde_json::to_value(r).expect("serialisable");
@@ -103,6 +162,51 @@ pub fn write_report(
             .as_bytes(),
     )?;
 
+    {
+        // Measured / expected vs α: one series per variant and tracker (no enhancement, or the
+        // first enhancement swept).
+        let d0 = r.rows.first().map(|x| x.denoise.clone()).unwrap_or_default();
+        let trackers: Vec<String> = {
+            let mut t: Vec<String> = r.rows.iter().map(|x| x.tracker.clone()).collect();
+            t.sort();
+            t.dedup();
+            t
+        };
+        let mut series = vec![Series::new(
+            "faithful (1)",
+            r.alphas.clone(),
+            vec![1.0; r.alphas.len()],
+            Style::Dashed,
+        )];
+        for v in &r.fidelity {
+            for t in &trackers {
+                let (x, y): (Vec<f64>, Vec<f64>) = v
+                    .rows
+                    .iter()
+                    .filter(|x| &x.tracker == t && x.denoise == d0 && x.alpha > 0.0)
+                    .map(|x| (x.alpha, x.p2p_px / x.expected_px))
+                    .unzip();
+                if !x.is_empty() {
+                    series.push(Series::new(
+                        format!("{}, {t}", v.label),
+                        x,
+                        y,
+                        Style::LinePoints,
+                    ));
+                }
+            }
+        }
+        let path = dir.join("fidelity.png");
+        plots::line_plot(
+            &path,
+            &format!("Measured / expected magnified motion ({d0}) per pyramid"),
+            "magnification factor α",
+            "measured / expected",
+            &series,
+        )
+        .map_err(|e| plot_err(&path, e))?;
+        written.push("fidelity.png".into());
+    }
     // Plots.
     let combos: Vec<(String, String)> = {
         let mut c: Vec<(String, String)> = r
@@ -418,6 +522,28 @@ fn report_markdown(r: &SweepResult, notes: &[String], delta_e: &[(f64, f64)]) ->
             f.tracker, f.denoise, f.psi, f.r2, paper.0, paper.1
         );
     }
+    if let Some(f) = r
+        .fits
+        .iter()
+        .filter(|f| f.denoise == "none")
+        .min_by(|a, b| (a.psi - 1.0).abs().total_cmp(&(b.psi - 1.0).abs()))
+    {
+        let _ = writeln!(
+            m,
+            "\nSelf-calibration: without truth, δ'_band from phase-based tracking of the unmagnified \
+             recording ({:.4} px against {:.4} px) gives ψ_self = {:.3} for {} (truth-based ψ = \
+             {:.3}, difference {:+.3}); fits.csv lists ψ_self for every combination.",
+            r.delta_phase_inband_px,
+            r.delta_inband_px,
+            f.psi_self,
+            f.tracker,
+            f.psi,
+            f.psi_self - f.psi
+        );
+    }
+    if !r.fidelity.is_empty() {
+        m.push_str(&fidelity_markdown(r));
+    }
     let _ = writeln!(m, "\n## Findings (generated from the numbers above)\n");
     let _ = writeln!(m, "{}\n", findings(r));
     if !r.failures.is_empty() {
@@ -470,10 +596,108 @@ fn report_markdown(r: &SweepResult, notes: &[String], delta_e: &[(f64, f64)]) ->
             "frames.png",
             "Frames at α = 0, α_max/2, α_max (Figs. 11a/15a)",
         ),
+        ("fidelity.png", "Measured / expected vs α per pyramid"),
         ("slices.png", "Spatiotemporal slices (Fig. 7)"),
         ("slice_spectra.png", "Their power spectra (Fig. 8)"),
     ] {
         let _ = writeln!(m, "![{cap}]({f})\n");
+    }
+    m
+}
+
+fn fidelity_markdown(r: &SweepResult) -> String {
+    let mut m = String::new();
+    let _ = writeln!(m, "\n## Fidelity by pyramid (bank, depth, padding)\n");
+    let _ = writeln!(
+        m,
+        "ψ = 1 means the magnified motion measures exactly (1+α)·δ'. Ratios are measured / \
+         expected at each α > 0.\n"
+    );
+    let alphas: Vec<f64> = r.alphas.iter().cloned().filter(|a| *a > 0.0).collect();
+    let _ = write!(
+        m,
+        "| pyramid | octaves | grid | denoise | tracker | ψ | R² | ψ_self | |ψ−1| |"
+    );
+    for a in &alphas {
+        let _ = write!(m, " α={a} |");
+    }
+    m.push('\n');
+    let _ = write!(m, "|---|---|---|---|---|---|---|---|---|");
+    for _ in &alphas {
+        m.push_str("---|");
+    }
+    m.push('\n');
+    for v in &r.fidelity {
+        for f in &v.fits {
+            let _ = write!(
+                m,
+                "| {} | {} | {}×{} | {} | {} | {:.3} | {:.4} | {:.3} | {:.3} |",
+                v.label,
+                v.octaves,
+                v.grid.1,
+                v.grid.0,
+                f.denoise,
+                f.tracker,
+                f.psi,
+                f.r2,
+                f.psi_self,
+                (f.psi - 1.0).abs()
+            );
+            for a in &alphas {
+                let ratio = v
+                    .rows
+                    .iter()
+                    .find(|x| x.alpha == *a && x.denoise == f.denoise && x.tracker == f.tracker)
+                    .map(|x| format!("{:.3}", x.p2p_px / x.expected_px))
+                    .unwrap_or_else(|| "—".into());
+                let _ = write!(m, " {ratio} |");
+            }
+            m.push('\n');
+        }
+    }
+    let best = r
+        .fidelity
+        .iter()
+        .flat_map(|v| v.fits.iter().map(move |f| (v, f)))
+        .filter(|(_, f)| f.r2.is_finite())
+        .min_by(|a, b| (a.1.psi - 1.0).abs().total_cmp(&(b.1.psi - 1.0).abs()));
+    if let Some((v, f)) = best {
+        let _ = writeln!(
+            m,
+            "\nClosest to faithful: {} with {} / {}: ψ = {:.3} (|ψ−1| = {:.3}), R² = {:.4} \
+             (paper, KLT: ψ = 1.104, R² = 0.9987).\n",
+            v.label,
+            f.denoise,
+            f.tracker,
+            f.psi,
+            (f.psi - 1.0).abs(),
+            f.r2
+        );
+    }
+    let _ = writeln!(
+        m,
+        "Analytic Gabor-shift error (Eq. 7) per level, relative to the envelope's L1 mass, at the \
+         magnified half amplitude (1+α)·δ'/2 of the smallest and largest α (gabor_levels.csv \
+         has every α):\n"
+    );
+    let _ = writeln!(m, "| pyramid | level | ω₀ (cycles/px) | λ (px) | σ (px) | L1 (α min) | L1 (α max) |");
+    let _ = writeln!(m, "|---|---|---|---|---|---|---|");
+    for v in &r.fidelity {
+        for l in &v.gabor {
+            let first = l.errors.first().map(|e| e.1).unwrap_or(f64::NAN);
+            let last = l.errors.last().map(|e| e.1).unwrap_or(f64::NAN);
+            let _ = writeln!(
+                m,
+                "| {} | {} | {:.4} | {:.1} | {:.2} | {:.3} | {:.3} |",
+                v.label,
+                l.level,
+                l.omega0_cpp,
+                1.0 / l.omega0_cpp,
+                l.sigma_px,
+                first,
+                last
+            );
+        }
     }
     m
 }

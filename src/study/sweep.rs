@@ -101,6 +101,47 @@ pub struct SweepParams {
     pub truth: Truth,
     /// Calibration, mm per px.
     pub mm_per_px: Option<f64>,
+    /// Further pyramids (bank, depth, padding) for the fidelity study: each is swept like
+    /// `magnify.pyramid` (same α, enhancements and trackers) and reported in `fidelity.csv`.
+    pub variants: Vec<PyramidSpec>,
+}
+
+/// Name of a pyramid variant in tables: `bank depth[ pad]`.
+pub fn variant_label(s: &PyramidSpec) -> String {
+    let mut l = format!("{} {}", s.kind.name(), s.depth);
+    if s.pad.mode != crate::pyramid::PadMode::None {
+        l.push_str(&format!(" pad-{}", s.pad.mode.name()));
+        if let Some(m) = s.pad.margin_px {
+            l.push_str(&format!("-{m}"));
+        }
+    }
+    l
+}
+
+/// The fidelity of one pyramid variant: its fits, measured/expected per α, and the Gabor model
+/// of its levels.
+#[derive(Clone, Debug, Serialize)]
+pub struct VariantResult {
+    /// [`variant_label`].
+    pub label: String,
+    /// The pyramid.
+    pub pyramid: PyramidSpec,
+    /// Octaves actually built.
+    pub octaves: usize,
+    /// Band levels.
+    pub levels: usize,
+    /// Grid the pyramid worked on (rows, columns), px (larger than the frame when padded).
+    pub grid: (usize, usize),
+    /// ψ and R² per (denoise, tracker).
+    pub fits: Vec<FitRow>,
+    /// Per-α rows.
+    pub rows: Vec<SweepRow>,
+    /// Eq. 7 per level at the magnified half amplitudes `(1+α)·δ'/2` of the swept α.
+    pub gabor: Vec<crate::metrics::gabor::LevelGabor>,
+    /// Trackers that failed.
+    pub failures: Vec<String>,
+    /// Wall time, s.
+    pub seconds: f64,
 }
 
 /// One row of `sweep.csv`.
@@ -132,6 +173,9 @@ pub struct FitRow {
     pub tracker: String,
     /// Scaling factor ψ = δ'_band/slope (δ'/slope when all motion is in band).
     pub psi: f64,
+    /// Self-calibrated ψ: the same with δ'_band from phase-based tracking of the unmagnified
+    /// recording instead of the truth (what a user without a reference sensor gets).
+    pub psi_self: f64,
     /// R² of the line.
     pub r2: f64,
     /// Slope of p2p against α, px.
@@ -168,6 +212,8 @@ pub struct SweepResult {
     pub delta_inband_px: f64,
     /// δ' from phase-based tracking of the unmagnified recording, px (always measured).
     pub delta_phase_px: f64,
+    /// Its in-band part, px (the self-calibrated ψ divides by it).
+    pub delta_phase_inband_px: f64,
     /// λ', px.
     pub wavelength_px: f64,
     /// ε.
@@ -182,6 +228,8 @@ pub struct SweepResult {
     pub rows: Vec<SweepRow>,
     /// Rows of fits.csv.
     pub fits: Vec<FitRow>,
+    /// The fidelity study: the main pyramid first, then each of [`SweepParams::variants`].
+    pub fidelity: Vec<VariantResult>,
     /// Trackers that failed, with why.
     pub failures: Vec<String>,
     /// True history δ(t), px.
@@ -328,10 +376,113 @@ pub fn run_sweep(gpu: &Gpu, source: &mut dyn FrameSource, p: &SweepParams) -> Re
     let wavelength = p.wavelength.unwrap_or(roi.w as f64);
     let bound = metrics::magnification_bound(wavelength, delta.max(1e-12), p.epsilon)?;
 
-    // Magnifier for all α at once; denoisers; one tracker per (α, denoise, tracker).
-    let mut mag = Magnifier::new(gpu, &fft, h, w, &mp, frames)?;
-    mag.set_reference(gpu, &source.read_frame(mp.reference)?.luma())?;
+    let truth_phase = if axis_x { &rx } else { &ry };
+    let phase_band = crate::temporal::ideal_bandpass(truth_phase, mp.fps, mp.band.0, mp.band.1)?;
+    let delta_phase_band = p2p(&phase_band);
+    let ctx = Ctx {
+        p,
+        roi,
+        axis_x,
+        truth: &truth,
+        truth_band: &truth_band,
+        delta_band,
+        delta_phase_band,
+        delta,
+    };
     let mut timings = Timings::default();
+    let main = run_variant(gpu, &fft, &meter, source, &ctx, &mp, true, &mut timings)?;
+    let mut fidelity = vec![main.result.clone()];
+    for (vi, spec) in p.variants.iter().enumerate() {
+        let mut vp = mp.clone();
+        vp.pyramid = *spec;
+        eprintln!(
+            "phasemag: fidelity variant {}/{}: {}",
+            vi + 1,
+            p.variants.len(),
+            variant_label(spec)
+        );
+        let v = run_variant(gpu, &fft, &meter, source, &ctx, &vp, false, &mut timings)?;
+        fidelity.push(v.result);
+    }
+    timings.total = t_all.elapsed().as_secs_f64();
+    Ok(SweepResult {
+        frames,
+        width: w,
+        height: h,
+        fps: mp.fps,
+        band_hz: mp.band,
+        roi,
+        axis: if axis_x { "x" } else { "y" }.to_string(),
+        delta_p2p_px: delta,
+        delta_source: source_text,
+        delta_inband_px: delta_band,
+        delta_phase_px: delta_phase,
+        delta_phase_inband_px: delta_phase_band,
+        wavelength_px: wavelength,
+        epsilon: p.epsilon,
+        alpha_bound: bound.alpha_bound,
+        alpha_max: bound.alpha_max,
+        alphas: p.alphas.clone(),
+        rows: main.result.rows,
+        fits: main.result.fits,
+        fidelity,
+        failures: main.result.failures,
+        truth,
+        histories: main.histories,
+        slices: main.slices,
+        peak_frames: main.peak_frames,
+        seconds: timings,
+    })
+}
+
+/// What every variant of one sweep shares.
+struct Ctx<'a> {
+    p: &'a SweepParams,
+    roi: Roi,
+    axis_x: bool,
+    truth: &'a [f64],
+    truth_band: &'a [f64],
+    delta_band: f64,
+    delta_phase_band: f64,
+    delta: f64,
+}
+
+struct VariantOut {
+    result: VariantResult,
+    histories: Vec<(usize, String, String, Vec<f64>)>,
+    slices: Vec<Vec<Vec<f32>>>,
+    peak_frames: Vec<Vec<f32>>,
+}
+
+/// Magnify for every α with `mp`, enhance, track, and fit. `visuals` keeps the slices and peak
+/// frames the report draws (main pyramid only).
+#[allow(clippy::too_many_arguments)]
+fn run_variant(
+    gpu: &Gpu,
+    fft: &FftEngine,
+    meter: &Arc<PhaseMeter>,
+    source: &mut dyn FrameSource,
+    ctx: &Ctx,
+    mp: &MagnifyParams,
+    visuals: bool,
+    timings: &mut Timings,
+) -> Result<VariantOut> {
+    let t_start = Instant::now();
+    let p = ctx.p;
+    let info = source.info().clone();
+    let (w, h, frames) = (info.width, info.height, info.frames);
+    let (roi, axis_x, truth) = (ctx.roi, ctx.axis_x, ctx.truth);
+    let p2p = |v: &[f64]| metrics::peak_to_peak(v).unwrap_or(0.0);
+    // Magnifier for all α at once; denoisers; one tracker per (α, denoise, tracker).
+    let mut mag = Magnifier::new(gpu, fft, h, w, mp, frames)?;
+    let (bank, plan) = crate::pyramid::FilterBank::for_frame(h, w, &mp.pyramid)?;
+    let half_amps: Vec<f64> = p
+        .alphas
+        .iter()
+        .map(|a| 0.5 * (1.0 + a) * ctx.delta)
+        .collect();
+    let gabor = metrics::gabor::level_gabor(&bank, &half_amps);
+    mag.set_reference(gpu, &source.read_frame(mp.reference)?.luma())?;
     let t0 = Instant::now();
     if mag.needs_analysis() {
         let pb = progress(frames as u64, "analysing");
@@ -371,7 +522,7 @@ pub fn run_sweep(gpu: &Gpu, source: &mut dyn FrameSource, p: &SweepParams) -> Re
     let mut failed: Vec<Option<String>> = vec![None; na * nd * nt];
     let mut hist: Vec<Vec<f64>> = vec![Vec::with_capacity(frames); na * nd * nt];
     let slice_row = (roi.y + roi.h / 2).min(h - 1);
-    let mut slices = vec![Vec::with_capacity(frames); na];
+    let mut slices = vec![Vec::with_capacity(if visuals { frames } else { 0 }); na];
     let t_peak = truth
         .iter()
         .enumerate()
@@ -386,8 +537,10 @@ pub fn run_sweep(gpu: &Gpu, source: &mut dyn FrameSource, p: &SweepParams) -> Re
         let outs = mag.push(gpu, t, &f.luma())?;
         timings.magnify += t1.elapsed().as_secs_f64();
         for (a, out) in outs.into_iter().enumerate() {
-            slices[a].push(out[slice_row * w..(slice_row + 1) * w].to_vec());
-            if t == t_peak {
+            if visuals {
+                slices[a].push(out[slice_row * w..(slice_row + 1) * w].to_vec());
+            }
+            if visuals && t == t_peak {
                 peak_frames[a] = out.clone();
             }
             let raw = Frame::grey(w, h, out);
@@ -409,7 +562,7 @@ pub fn run_sweep(gpu: &Gpu, source: &mut dyn FrameSource, p: &SweepParams) -> Re
                         continue;
                     }
                     if trackers[k].is_none() {
-                        match make_tracker(gpu, &meter, kind, &frame, roi) {
+                        match make_tracker(gpu, meter, kind, &frame, roi) {
                             Ok(tr) => trackers[k] = Some(tr),
                             Err(e) => {
                                 failed[k] = Some(format!(
@@ -460,7 +613,7 @@ pub fn run_sweep(gpu: &Gpu, source: &mut dyn FrameSource, p: &SweepParams) -> Re
                 let m = &hist[k];
                 let expected: Vec<f64> = truth
                     .iter()
-                    .zip(&truth_band)
+                    .zip(ctx.truth_band)
                     .map(|(v, b)| v + alpha * b)
                     .collect();
                 let pp = p2p(m);
@@ -479,11 +632,12 @@ pub fn run_sweep(gpu: &Gpu, source: &mut dyn FrameSource, p: &SweepParams) -> Re
                 als.push(alpha);
             }
             if als.len() >= 2 {
-                if let Ok(f) = metrics::scaling_factor(delta_band.max(1e-12), &als, &ps) {
+                if let Ok(f) = metrics::scaling_factor(ctx.delta_band.max(1e-12), &als, &ps) {
                     fits.push(FitRow {
                         denoise: d.name().to_string(),
                         tracker: kind.name().to_string(),
                         psi: f.psi,
+                        psi_self: ctx.delta_phase_band / f.line.slope,
                         r2: f.line.r2,
                         slope: f.line.slope,
                         intercept: f.line.intercept,
@@ -492,31 +646,21 @@ pub fn run_sweep(gpu: &Gpu, source: &mut dyn FrameSource, p: &SweepParams) -> Re
             }
         }
     }
-    timings.total = t_all.elapsed().as_secs_f64();
-    Ok(SweepResult {
-        frames,
-        width: w,
-        height: h,
-        fps: mp.fps,
-        band_hz: mp.band,
-        roi,
-        axis: if axis_x { "x" } else { "y" }.to_string(),
-        delta_p2p_px: delta,
-        delta_source: source_text,
-        delta_inband_px: delta_band,
-        delta_phase_px: delta_phase,
-        wavelength_px: wavelength,
-        epsilon: p.epsilon,
-        alpha_bound: bound.alpha_bound,
-        alpha_max: bound.alpha_max,
-        alphas: p.alphas.clone(),
-        rows,
-        fits,
-        failures: failed.into_iter().flatten().collect(),
-        truth,
+    Ok(VariantOut {
+        result: VariantResult {
+            label: variant_label(&mp.pyramid),
+            pyramid: mp.pyramid,
+            octaves: bank.octaves,
+            levels: bank.levels,
+            grid: (plan.padded_height, plan.padded_width),
+            fits,
+            rows,
+            gabor,
+            failures: failed.into_iter().flatten().collect(),
+            seconds: t_start.elapsed().as_secs_f64(),
+        },
         histories,
         slices,
         peak_frames,
-        seconds: timings,
     })
 }
