@@ -117,3 +117,71 @@ fn reduced_sweep_writes_a_consistent_report() {
     }
     assert!(checked >= 6, "only {checked} fits");
 }
+
+/// The fidelity study: every (bank, depth) variant reported, deeper pyramids measure closer to
+/// (1+α)·δ' than the reference depth (issue 9's finding, on a small synthetic), and the
+/// self-calibrated ψ is within 0.02 of the truth-based ψ.
+#[test]
+fn fidelity_study_over_banks_and_depths() {
+    if common::gpu().is_none() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("fid");
+    let o = Command::cargo_bin("phasemag")
+        .unwrap()
+        .args([
+            "sweep",
+            "-o",
+            out.to_str().unwrap(),
+            "--scale",
+            "0.2",
+            "--frames",
+            "25",
+            "--alphas",
+            "0,4,8",
+            "--denoise",
+            "none",
+            "--trackers",
+            "phase,klt",
+            "--pyramids",
+            "half-octave,octave",
+            "--depths",
+            "ref,+2",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["fidelity.csv", "fidelity_alpha.csv", "gabor_levels.csv", "fidelity.png"] {
+        assert!(out.join(f).exists(), "missing {f}");
+    }
+    let text = std::fs::read_to_string(out.join("fidelity.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
+    let rows: Vec<Vec<String>> = lines
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    assert_eq!(rows.len(), 2 * 2 * 2, "2 banks × 2 depths × 2 trackers");
+    let psi = |bank: &str, depth: &str, tracker: &str| -> (f64, f64, f64) {
+        let r = rows
+            .iter()
+            .find(|r| r[col("bank")] == bank && r[col("depth")] == depth && r[col("tracker")] == tracker)
+            .unwrap_or_else(|| panic!("no row {bank} {depth} {tracker}"));
+        let v = |n: &str| r[col(n)].parse::<f64>().unwrap();
+        (v("psi"), v("r2"), v("psi_self"))
+    };
+    for bank in ["half-octave", "octave"] {
+        for tracker in ["phase", "klt"] {
+            let (p0, _, _) = psi(bank, "ref", tracker);
+            let (p2, r2, s2) = psi(bank, "ref+2", tracker);
+            eprintln!("{bank} {tracker}: ψ ref {p0:.3}, ref+2 {p2:.3} (R² {r2:.4}, ψ_self {s2:.3})");
+            assert!((p2 - 1.0).abs() < (p0 - 1.0).abs(), "{bank} {tracker}: deeper is not closer");
+            assert!((s2 - p2).abs() <= 0.02, "{bank} {tracker}: ψ_self {s2} vs ψ {p2}");
+        }
+    }
+    let (p, r2, _) = psi("half-octave", "ref+2", "phase");
+    assert!((p - 1.0).abs() <= 0.05 && r2 >= 0.999, "half-octave ref+2 phase: ψ {p}, R² {r2}");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("Fidelity by pyramid") && md.contains("Self-calibration"));
+}

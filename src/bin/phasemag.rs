@@ -92,8 +92,10 @@ struct MagnifyArgs {
     /// Orientations K (2..16; default 4 for octave, 8 otherwise).
     #[arg(long, help_heading = "Pyramid")]
     orientations: Option<usize>,
-    /// Pyramid height in octaves: auto (floor(log2(min(H, W))) − 2), max (deepest with
-    /// support), a number, or +N (N octaves over auto; pad small frames for room).
+    /// Pyramid height in octaves: auto (default: the reference rule floor(log2(min(H, W))) − 2
+    /// plus 2, capped at the deepest with support; chosen by measurement, see README), ref (the
+    /// reference rule), max (deepest with support), a number, or +N (N octaves over ref; pad
+    /// small frames for room).
     #[arg(long, help_heading = "Pyramid")]
     depth: Option<String>,
     /// Keep the high-pass residual (the reference method drops it).
@@ -228,7 +230,7 @@ fn parse_range(s: &str) -> std::result::Result<std::ops::Range<usize>, String> {
 }
 
 fn parse_depth(s: Option<&str>) -> Result<Depth> {
-    s.map(str::parse).unwrap_or(Ok(Depth::Reference))
+    s.map(str::parse).unwrap_or(Ok(Depth::Auto))
 }
 
 #[derive(Args, Debug, Clone)]
@@ -604,7 +606,8 @@ struct SweepArgs {
     /// Orientations K.
     #[arg(long, help_heading = "Sweep")]
     orientations: Option<usize>,
-    /// Pyramid height: auto, max, a number of octaves, or +N (N octaves over auto).
+    /// Pyramid height: auto (ref+2 capped at max; default), ref, max, a number of octaves, or
+    /// +N (N octaves over ref).
     #[arg(long, help_heading = "Sweep")]
     depth: Option<String>,
     #[command(flatten)]
@@ -986,7 +989,7 @@ fn bench(
     p.pyramid = PyramidSpec {
         kind: pyramid.into(),
         orientations,
-        depth: Depth::Reference,
+        depth: Depth::Auto,
         pad: Pad::default(),
     };
     p.temporal = match temporal {

@@ -112,22 +112,31 @@ pub enum Depth {
     Extra(usize),
     /// The largest `ht` for which every band keeps support.
     Max,
+    /// The default of the command line, chosen by measurement (issue 9, README "Fidelity"):
+    /// the reference rule plus [`AUTO_EXTRA_OCTAVES`] octaves, capped at [`Depth::Max`] of the
+    /// grid. On the Table 1 synthetic it brings ψ from 1.07-1.46 (reference depth) to
+    /// 0.92-1.20 depending on bank and tracker, and to 1.000 with phase-based tracking.
+    Auto,
 }
+
+/// Octaves [`Depth::Auto`] adds to the reference rule.
+pub const AUTO_EXTRA_OCTAVES: usize = 2;
 
 impl std::str::FromStr for Depth {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
         let s = s.trim();
         match s {
-            "auto" | "reference" | "ref" => Ok(Depth::Reference),
+            "auto" => Ok(Depth::Auto),
+            "reference" | "ref" => Ok(Depth::Reference),
             "max" => Ok(Depth::Max),
             _ => {
                 let bad = || {
                     Error::param(
                         "depth",
                         format!(
-                            "expected auto, max, a number of octaves (6) or extra octaves over \
-                             the reference rule (+2), got {s:?}"
+                            "expected auto, ref, max, a number of octaves (6) or extra octaves \
+                             over the reference rule (+2), got {s:?}"
                         ),
                     )
                 };
@@ -148,6 +157,7 @@ impl std::fmt::Display for Depth {
             Depth::Levels(n) => write!(f, "{n}"),
             Depth::Extra(n) => write!(f, "ref+{n}"),
             Depth::Max => write!(f, "max"),
+            Depth::Auto => write!(f, "auto"),
         }
     }
 }
@@ -671,6 +681,14 @@ impl FilterBank {
             }
             Depth::Levels(n) => n,
             Depth::Extra(n) => reference_height(height, width) + n,
+            Depth::Auto => {
+                let want = reference_height(height, width) + AUTO_EXTRA_OCTAVES;
+                match max_height(height, width, spec.kind, kk) {
+                    Some(m) => want.min(m),
+                    None => want,
+                }
+                .max(1)
+            }
             Depth::Max => max_height(height, width, spec.kind, kk).ok_or_else(|| {
                 Error::param(
                     "depth",

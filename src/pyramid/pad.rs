@@ -19,7 +19,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::filters::{max_height, reference_height, Depth, PyramidSpec};
+use super::filters::{max_height, reference_height, Depth, FilterBank, PyramidSpec};
 use crate::error::{Error, Result};
 use crate::fft::next_fast_len;
 
@@ -130,6 +130,14 @@ impl PadPlan {
         let requested = match spec.depth {
             Depth::Reference => Some(reference_height(height, width)),
             Depth::Extra(n) => Some(reference_height(height, width) + n),
+            Depth::Auto if spec.pad.mode != PadMode::None => {
+                Some(reference_height(height, width) + super::filters::AUTO_EXTRA_OCTAVES)
+            }
+            Depth::Auto => Some(
+                FilterBank::new(height, width, spec)
+                    .map(|b| b.octaves)
+                    .unwrap_or(1),
+            ),
             Depth::Levels(n) => Some(n),
             Depth::Max => None,
         };
