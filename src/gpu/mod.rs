@@ -132,6 +132,10 @@ impl GpuBuffer {
     }
 }
 
+/// A queue submission, to wait for just that one ([`Gpu::read_downloads_of`]).
+#[derive(Debug, Clone)]
+pub struct Submission(wgpu::SubmissionIndex);
+
 /// A host-readable staging buffer that a [`Batch`] copies results into, so several results
 /// come back with one wait ([`Gpu::read_downloads`]).
 #[derive(Debug)]
@@ -706,9 +710,9 @@ impl Gpu {
     }
 
     /// Submit a batch and return without waiting.
-    pub fn submit(&self, batch: &Batch<'_>) {
+    pub fn submit(&self, batch: &Batch<'_>) -> Submission {
         let (enc, _) = self.record(batch, false);
-        self.queue.submit(Some(enc.finish()));
+        Submission(self.queue.submit(Some(enc.finish())))
     }
 
     /// Wait until all submitted work is done.
@@ -779,6 +783,16 @@ impl Gpu {
 
     /// Map every staging buffer with one wait for the GPU and return their contents.
     pub fn read_downloads<T: bytemuck::Pod>(&self, downloads: &[&Download]) -> Result<Vec<Vec<T>>> {
+        self.read_downloads_of(downloads, None)
+    }
+
+    /// [`Gpu::read_downloads`] waiting only for `submission` (the one that filled them), so
+    /// later submissions keep the GPU busy while these results are copied out.
+    pub fn read_downloads_of<T: bytemuck::Pod>(
+        &self,
+        downloads: &[&Download],
+        submission: Option<&Submission>,
+    ) -> Result<Vec<Vec<T>>> {
         let (tx, rx) = std::sync::mpsc::channel();
         for (k, d) in downloads.iter().enumerate() {
             let tx = tx.clone();
@@ -789,7 +803,17 @@ impl Gpu {
                 });
         }
         drop(tx);
-        self.wait()?;
+        match submission {
+            Some(sub) => {
+                self.device
+                    .poll(wgpu::PollType::Wait {
+                        submission_index: Some(sub.0.clone()),
+                        timeout: None,
+                    })
+                    .map_err(|e| Error::gpu(format!("waiting for the GPU failed: {e}")))?;
+            }
+            None => self.wait()?,
+        }
         for _ in 0..downloads.len() {
             let (_, r) = rx
                 .recv()

@@ -1,14 +1,77 @@
 //! Driving a [`Magnifier`] over a whole clip: reference frame, the ideal filter's two passes,
 //! colour, progress.
+//!
+//! The streaming pass is a pipeline of three threads joined by bounded queues
+//! ([`QUEUE_FRAMES`] deep): a reader decodes frames and converts them to luma (YIQ for colour),
+//! this thread keeps up to [`super::FRAMES_IN_FLIGHT`] frames on the GPU (each frame's upload
+//! queued behind the previous frame's work, its own readback buffers), and a writer converts
+//! back to RGB and encodes. Decode, GPU work and encode overlap; memory is bounded by the queue
+//! depths, never by the clip length. The first error anywhere stops all three and is returned.
 
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::colour::{rgb_to_yiq, yiq_to_rgb};
-use super::{Magnifier, MagnifyParams};
+use super::{Magnifier, MagnifyParams, FRAMES_IN_FLIGHT};
 use crate::error::{Error, Result};
 use crate::fft::FftEngine;
 use crate::frame::Frame;
 use crate::gpu::Gpu;
+
+/// Depth of the reader and writer queues, frames.
+pub const QUEUE_FRAMES: usize = 4;
+
+/// A decoded frame ready for the GPU: index, luma, and the chroma planes of a colour frame.
+type Decoded = (usize, Vec<f32>, Option<(Vec<f32>, Vec<f32>)>);
+
+fn split_luma(f: Frame) -> (Vec<f32>, Option<(Vec<f32>, Vec<f32>)>) {
+    if f.channels == 3 {
+        let [y, i, q] = rgb_to_yiq(&f.data);
+        (y, Some((i, q)))
+    } else {
+        let luma = if f.channels == 1 { f.data } else { f.luma() };
+        (luma, None)
+    }
+}
+
+/// Decode `range` on a reader thread and give each frame to `each` on this thread, in order.
+fn with_reader<R>(
+    range: std::ops::Range<usize>,
+    read: &mut R,
+    check: &(dyn Fn(&Frame, usize) -> Result<()> + Sync),
+    mut each: impl FnMut(Decoded) -> Result<()>,
+) -> Result<()>
+where
+    R: FnMut(usize) -> Result<Frame> + Send,
+{
+    std::thread::scope(|s| {
+        let (tx, rx) = crossbeam_channel::bounded::<Result<Decoded>>(QUEUE_FRAMES);
+        let reader = s.spawn(move || {
+            for t in range {
+                let r = read(t).and_then(|f| {
+                    check(&f, t)?;
+                    let (y, iq) = split_luma(f);
+                    Ok((t, y, iq))
+                });
+                let stop = r.is_err();
+                if tx.send(r).is_err() || stop {
+                    break;
+                }
+            }
+        });
+        let mut result = Ok(());
+        for msg in rx.iter() {
+            if let Err(e) = msg.and_then(&mut each) {
+                result = Err(e);
+                break;
+            }
+        }
+        drop(rx);
+        reader
+            .join()
+            .map_err(|_| Error::param("input", "the reader thread panicked"))?;
+        result
+    })
+}
 
 /// A progress bar on stderr (hidden when stderr is not a terminal).
 pub fn progress(len: u64, what: &str) -> ProgressBar {
@@ -33,8 +96,8 @@ pub fn magnify_clip(
     params: &MagnifyParams,
     denoise: &crate::denoise::Denoise,
     frames: usize,
-    read: impl FnMut(usize) -> Result<Frame>,
-    write: impl FnMut(usize, usize, Frame) -> Result<()>,
+    read: impl FnMut(usize) -> Result<Frame> + Send,
+    write: impl FnMut(usize, usize, Frame) -> Result<()> + Send,
 ) -> Result<()> {
     magnify_range(gpu, fft, params, denoise, frames, 0..frames, 0, read, write)
 }
@@ -53,8 +116,8 @@ pub fn magnify_range(
     frames: usize,
     range: std::ops::Range<usize>,
     warmup: usize,
-    mut read: impl FnMut(usize) -> Result<Frame>,
-    mut write: impl FnMut(usize, usize, Frame) -> Result<()>,
+    mut read: impl FnMut(usize) -> Result<Frame> + Send,
+    mut write: impl FnMut(usize, usize, Frame) -> Result<()> + Send,
 ) -> Result<()> {
     params.validate()?;
     if range.start >= range.end || range.end > frames {
@@ -110,12 +173,11 @@ pub fn magnify_range(
     };
     if mag.needs_analysis() {
         let pb = progress(frames as u64, "analysing");
-        for t in 0..frames {
-            let f = read(t)?;
-            check(&f, t)?;
-            mag.analyse(gpu, t, &f.luma())?;
+        with_reader(0..frames, &mut read, &check, |(t, y, _)| {
+            mag.analyse(gpu, t, &y)?;
             pb.inc(1);
-        }
+            Ok(())
+        })?;
         pb.finish_and_clear();
     }
     let first = if mag.needs_analysis() {
@@ -124,43 +186,67 @@ pub fn magnify_range(
         range.start - warmup.min(range.start)
     };
     let pb = progress((range.end - first) as u64, "magnifying");
-    // Frame t runs on the GPU while frame t + 1 is decoded.
-    let mut next = Some(read(first)?);
-    for t in first..range.end {
-        let f = next.take().expect("decoded frame");
-        check(&f, t)?;
-        let iq = if f.channels == 3 {
-            let [y, i, q] = rgb_to_yiq(&f.data);
-            mag.submit(gpu, t, &y)?;
-            Some((i, q))
-        } else {
-            mag.submit(gpu, t, &f.data)?;
-            None
+    let kept = range.start;
+    let result = std::thread::scope(|s| -> Result<()> {
+        type Done = (usize, Vec<Vec<f32>>, Option<(Vec<f32>, Vec<f32>)>);
+        let (wtx, wrx) = crossbeam_channel::bounded::<Done>(QUEUE_FRAMES);
+        let pbw = pb.clone();
+        let write = &mut write;
+        let writer = s.spawn(move || -> Result<()> {
+            for (t, outs, iq) in wrx {
+                if t >= kept {
+                    for (a, out) in outs.into_iter().enumerate() {
+                        let frame = match &iq {
+                            Some((i, q)) => Frame {
+                                width: w,
+                                height: h,
+                                channels: 3,
+                                data: yiq_to_rgb(&out, i, q),
+                            },
+                            None => Frame::grey(w, h, out),
+                        };
+                        write(t, a, frame)?;
+                    }
+                }
+                pbw.inc(1);
+            }
+            Ok(())
+        });
+        let mut waiting: std::collections::VecDeque<(usize, Option<(Vec<f32>, Vec<f32>)>)> =
+            Default::default();
+        let hand_over = |mag: &mut Magnifier,
+                         waiting: &mut std::collections::VecDeque<_>|
+         -> Result<()> {
+            let outs = mag.collect(gpu)?;
+            let (t, iq) = waiting.pop_front().expect("a frame in flight");
+            // A closed queue means the writer stopped on an error (returned below).
+            wtx.send((t, outs, iq))
+                .map_err(|_| Error::param("output", "the writer stopped"))
         };
-        if t + 1 < range.end {
-            next = Some(read(t + 1)?);
-        }
-        let outs = mag.collect(gpu)?;
-        if t < range.start {
-            pb.inc(1);
-            continue;
-        }
-        for (a, out) in outs.into_iter().enumerate() {
-            let frame = match &iq {
-                Some((i, q)) => Frame {
-                    width: w,
-                    height: h,
-                    channels: 3,
-                    data: yiq_to_rgb(&out, i, q),
-                },
-                None => Frame::grey(w, h, out),
-            };
-            write(t, a, frame)?;
-        }
-        pb.inc(1);
-    }
+        let gpu_result = with_reader(first..range.end, &mut read, &check, |(t, y, iq)| {
+            if mag.in_flight() >= FRAMES_IN_FLIGHT {
+                hand_over(&mut mag, &mut waiting)?;
+            }
+            mag.submit(gpu, t, &y)?;
+            waiting.push_back((t, iq));
+            Ok(())
+        })
+        .and_then(|()| {
+            while !waiting.is_empty() {
+                hand_over(&mut mag, &mut waiting)?;
+            }
+            Ok(())
+        });
+        drop(wtx);
+        let write_result = writer
+            .join()
+            .map_err(|_| Error::param("output", "the writer thread panicked"))?;
+        // The writer's own error explains a stop better than the closed queue it caused.
+        write_result?;
+        gpu_result
+    });
     pb.finish_and_clear();
-    Ok(())
+    result
 }
 
 /// The ideal filter over band-group passes (see [`super::plan_group_passes`]): each pass runs

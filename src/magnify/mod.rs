@@ -212,9 +212,20 @@ pub struct Magnifier {
     denoise: Option<(crate::denoise::BoundDenoiser, GpuBuffer)>,
     active: Vec<bool>,
     with_residual: bool,
-    downloads: Vec<crate::gpu::Download>,
-    pending: Option<Vec<Vec<f32>>>,
-    in_flight: bool,
+    /// Readback buffers: [slot][α]; one slot per frame in flight.
+    downloads: Vec<Vec<crate::gpu::Download>>,
+    queue: std::collections::VecDeque<InFlight>,
+    next_slot: usize,
+}
+
+/// Frames [`Magnifier::submit`] may have on the GPU before [`Magnifier::collect`] must be called.
+pub const FRAMES_IN_FLIGHT: usize = 3;
+
+enum InFlight {
+    /// Computed synchronously (enhancement reads back between steps).
+    Ready(Vec<Vec<f32>>),
+    /// On the GPU: readback slot and its submission.
+    Slot(usize, crate::gpu::Submission),
 }
 
 impl std::fmt::Debug for Magnifier {
@@ -564,13 +575,19 @@ impl Magnifier {
             analysed: 0,
             pushed: 0,
             denoise: None,
-            downloads: (0..params.alphas.len())
-                .map(|_| gpu.download_buffer("magnified frame", (height * width * 4) as u64))
+            downloads: (0..FRAMES_IN_FLIGHT)
+                .map(|_| {
+                    (0..params.alphas.len())
+                        .map(|_| {
+                            gpu.download_buffer("magnified frame", (height * width * 4) as u64)
+                        })
+                        .collect()
+                })
                 .collect(),
             active,
             with_residual,
-            pending: None,
-            in_flight: false,
+            queue: Default::default(),
+            next_slot: 0,
         })
     }
 
@@ -718,15 +735,27 @@ impl Magnifier {
         luma: &[f32],
         timed: bool,
     ) -> Result<(Vec<Vec<f32>>, Vec<StageTime>)> {
-        if self.in_flight || self.pending.is_some() {
-            return Err(Error::param("frame", "collect the submitted frame first"));
+        if !self.queue.is_empty() {
+            return Err(Error::param("frame", "collect the submitted frames first"));
         }
-        self.prepare(gpu, t, luma)?;
-        let n = self.pyr.height() * self.pyr.width();
         if self.denoise.is_none() && !timed {
+            self.prepare(gpu, t, luma)?;
             self.submit_batched(gpu);
             return Ok((self.collect(gpu)?, Vec::new()));
         }
+        self.run_sync(gpu, t, luma, timed)
+    }
+
+    /// One frame, every α, waiting for each (enhancement and timing need this).
+    fn run_sync(
+        &mut self,
+        gpu: &Gpu,
+        t: usize,
+        luma: &[f32],
+        timed: bool,
+    ) -> Result<(Vec<Vec<f32>>, Vec<StageTime>)> {
+        self.prepare(gpu, t, luma)?;
+        let n = self.pyr.height() * self.pyr.width();
         let mut outs = Vec::with_capacity(self.params.alphas.len());
         let mut times = Vec::new();
         for a in 0..self.params.alphas.len() {
@@ -777,29 +806,36 @@ impl Magnifier {
 
     fn submit_batched(&mut self, gpu: &Gpu) {
         // Every α in one submission; the results come back with a single wait.
+        let slot = self.next_slot;
+        self.next_slot = (slot + 1) % FRAMES_IN_FLIGHT;
         let mut b = Batch::new();
         self.pyr.encode_build(&mut b);
         self.encode_phase(&mut b);
-        for (a, dl) in self.downloads.iter().enumerate() {
+        for (a, dl) in self.downloads[slot].iter().enumerate() {
             self.encode_amplify(&mut b, a);
             self.pyr
                 .encode_collapse_part(&mut b, Some(&self.active), self.with_residual);
             b.download(self.pyr.frame_out(), dl);
         }
-        gpu.submit(&b);
-        self.in_flight = true;
+        let sub = gpu.submit(&b);
+        self.queue.push_back(InFlight::Slot(slot, sub));
     }
 
-    /// Start frame `t` on the GPU and return at once; [`Magnifier::collect`] gives its output.
-    /// The caller can decode the next frame meanwhile (decode overlaps GPU work).
+    /// Start frame `t` on the GPU and return at once; [`Magnifier::collect`] gives the outputs
+    /// in submission order. Up to [`FRAMES_IN_FLIGHT`] frames may be on the GPU at once (each
+    /// has its own readback buffers; the next frame's upload is queued behind the previous
+    /// frame's work), so decoding, GPU work and readback overlap.
     pub fn submit(&mut self, gpu: &Gpu, t: usize, luma: &[f32]) -> Result<()> {
-        if self.in_flight || self.pending.is_some() {
-            return Err(Error::param("frame", "collect the previous frame first"));
+        if self.queue.len() >= FRAMES_IN_FLIGHT {
+            return Err(Error::param(
+                "frame",
+                format!("{FRAMES_IN_FLIGHT} frames are in flight; collect one first"),
+            ));
         }
         if self.denoise.is_some() {
             // Enhancement reads back between steps (TVD checks its energy): run it now.
-            let (outs, _) = self.push_timed(gpu, t, luma, false)?;
-            self.pending = Some(outs);
+            let (outs, _) = self.run_sync(gpu, t, luma, false)?;
+            self.queue.push_back(InFlight::Ready(outs));
             return Ok(());
         }
         self.prepare(gpu, t, luma)?;
@@ -807,33 +843,38 @@ impl Magnifier {
         Ok(())
     }
 
-    /// Wait for the frame started by [`Magnifier::submit`]: one luma frame per α.
+    /// Frames submitted and not yet collected.
+    pub fn in_flight(&self) -> usize {
+        self.queue.len()
+    }
+
+    /// Wait for the oldest frame started by [`Magnifier::submit`]: one luma frame per α.
     pub fn collect(&mut self, gpu: &Gpu) -> Result<Vec<Vec<f32>>> {
-        if let Some(p) = self.pending.take() {
-            return Ok(p);
-        }
-        if !self.in_flight {
-            return Err(Error::param("frame", "no frame was submitted"));
-        }
-        self.in_flight = false;
         let n = self.pyr.height() * self.pyr.width();
-        let dls: Vec<&crate::gpu::Download> = self.downloads.iter().collect();
-        let mut outs: Vec<Vec<f32>> = gpu.read_downloads(&dls)?;
-        for o in outs.iter_mut() {
-            o.truncate(n);
-        }
+        let outs = match self.queue.pop_front() {
+            None => return Err(Error::param("frame", "no frame was submitted")),
+            Some(InFlight::Ready(o)) => return Ok(o),
+            Some(InFlight::Slot(slot, sub)) => {
+                let dls: Vec<&crate::gpu::Download> = self.downloads[slot].iter().collect();
+                let mut outs: Vec<Vec<f32>> = gpu.read_downloads_of(&dls, Some(&sub))?;
+                for o in outs.iter_mut() {
+                    o.truncate(n);
+                }
+                outs
+            }
+        };
         self.pushed += 1;
         Ok(outs)
     }
 
-    /// Drain the pipeline: the output of a frame that was submitted but not yet collected, if
-    /// any. (Butterworth output is ready as soon as its input has run; the ideal filter has no
-    /// frames held back once pass 1 is done, so nothing else is buffered.)
+    /// Drain the pipeline: the output of the oldest frame submitted but not yet collected, if
+    /// any (call until `None`). Butterworth output is ready as soon as its input has run and
+    /// the ideal filter holds nothing back once pass 1 is done, so nothing else is buffered.
     pub fn flush(&mut self, gpu: &Gpu) -> Result<Option<Vec<Vec<f32>>>> {
-        if self.in_flight || self.pending.is_some() {
-            return self.collect(gpu).map(Some);
+        if self.queue.is_empty() {
+            return Ok(None);
         }
-        Ok(None)
+        self.collect(gpu).map(Some)
     }
 
     /// Reconstruct frame `luma` with no phase change (α = 0 path without the temporal filter):

@@ -70,7 +70,7 @@ pub struct SinkOptions {
 }
 
 /// Somewhere frames can be written, in order.
-pub trait FrameSink {
+pub trait FrameSink: Send {
     /// Append one frame; all frames must have the size and channel count of the first.
     fn write_frame(&mut self, frame: &Frame) -> Result<()>;
 
