@@ -7,7 +7,8 @@
 //                       (bintw[b] = exp(-2 pi i j_b t / T) of this frame t).
 // MODE 2 (ideal, pass 2): dphi = scale * sum_b Re(acc_b * bintw[b])
 //                       (bintw[b] = exp(+2 pi i j_b t / T), scale = 2 / T).
-// Host-supplied constants: MODE, NSEC, NBINS, WG_X.
+// Host-supplied constants: MODE, NSEC, NBINS, WG_X. The state binding and its accessors
+// (load_z / store_z, acc_get / acc_set) come from common/state_f32.wgsl or state_f16.wgsl.
 
 struct PhaseParams {
     n: u32,
@@ -18,7 +19,6 @@ struct PhaseParams {
 
 @group(0) @binding(0) var<storage, read> coef: array<vec2<f32>>;
 @group(0) @binding(1) var<storage, read> refc: array<vec2<f32>>;
-@group(0) @binding(2) var<storage, read_write> state: array<f32>;
 @group(0) @binding(3) var<storage, read_write> dphi: array<f32>;
 @group(0) @binding(4) var<storage, read> sos: array<f32>;
 @group(0) @binding(5) var<storage, read> bintw: array<vec2<f32>>;
@@ -48,11 +48,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
             let b2 = sos[5u * s + 2u];
             let a1 = sos[5u * s + 3u];
             let a2 = sos[5u * s + 4u];
-            let z1 = state[(2u * s) * n + i];
-            let z2 = state[(2u * s + 1u) * n + i];
-            let y = b0 * x + z1;
-            state[(2u * s) * n + i] = b1 * x - a1 * y + z2;
-            state[(2u * s + 1u) * n + i] = b2 * x - a2 * y;
+            let z = load_z(s, i, n);
+            let y = b0 * x + z.x;
+            store_z(s, i, n, vec2<f32>(b1 * x - a1 * y + z.y, b2 * x - a2 * y));
             x = y;
         }
         dphi[i] = x;
@@ -60,14 +58,16 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         let x = phase_diff(i);
         for (var b = 0u; b < NBINS; b++) {
             let w = bintw[b];
-            state[(2u * b) * n + i] += x * w.x;
-            state[(2u * b + 1u) * n + i] += x * w.y;
+            let kr = (2u * b) * n + i;
+            let ki = (2u * b + 1u) * n + i;
+            acc_set(kr, acc_get(kr) + x * w.x);
+            acc_set(ki, acc_get(ki) + x * w.y);
         }
     } else {
         var y = 0.0;
         for (var b = 0u; b < NBINS; b++) {
             let w = bintw[b];
-            y += state[(2u * b) * n + i] * w.x - state[(2u * b + 1u) * n + i] * w.y;
+            y += acc_get((2u * b) * n + i) * w.x - acc_get((2u * b + 1u) * n + i) * w.y;
         }
         dphi[i] = pp.scale * y;
     }

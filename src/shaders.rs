@@ -21,6 +21,10 @@ pub const BAND: &str = include_str!("../shaders/band.wgsl");
 pub const FRAME: &str = include_str!("../shaders/frame.wgsl");
 /// Phase difference, Butterworth IIR, ideal-filter accumulation and synthesis.
 pub const PHASE: &str = include_str!("../shaders/phase.wgsl");
+/// Temporal-filter state in f32 (accessors used by [`PHASE`]).
+pub const STATE_F32: &str = include_str!("../shaders/common/state_f32.wgsl");
+/// Temporal-filter state packed as binary16 pairs (accessors used by [`PHASE`]).
+pub const STATE_F16: &str = include_str!("../shaders/common/state_f16.wgsl");
 /// Amplification of the band-passed phase.
 pub const AMPLIFY: &str = include_str!("../shaders/amplify.wgsl");
 /// Amplitude-weighted Gaussian blur of the filtered phase.

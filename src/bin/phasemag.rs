@@ -138,6 +138,25 @@ struct MagnifyArgs {
     /// several passes over band groups with partial frames summed on the host.
     #[arg(long, default_value_t = 2048, help_heading = "Magnification")]
     max_state_mib: u64,
+    /// Storage of the Butterworth filter state on the GPU: f32, or f16 (half the memory and
+    /// traffic; see README for its measured accuracy cost).
+    #[arg(long, value_enum, default_value = "f32", help_heading = "Magnification")]
+    state_precision: PrecisionArg,
+}
+
+#[derive(Copy, Clone, Debug, ValueEnum, PartialEq)]
+enum PrecisionArg {
+    F32,
+    F16,
+}
+
+impl From<PrecisionArg> for phasemag::magnify::StatePrecision {
+    fn from(p: PrecisionArg) -> Self {
+        match p {
+            PrecisionArg::F32 => phasemag::magnify::StatePrecision::F32,
+            PrecisionArg::F16 => phasemag::magnify::StatePrecision::F16,
+        }
+    }
 }
 
 #[derive(Copy, Clone, Debug, ValueEnum, PartialEq)]
@@ -305,6 +324,7 @@ impl MagnifyArgs {
         p.reference = self.reference;
         p.keep_highpass = self.keep_highpass;
         p.pyramid.pad = self.pad.pad();
+        p.state_precision = self.state_precision.into();
         p.state_budget_bytes = self.max_state_mib.saturating_mul(1 << 20);
         p.validate()?;
         Ok(p)
@@ -539,6 +559,12 @@ enum Command {
         /// Butterworth order.
         #[arg(long, default_value_t = 2)]
         order: usize,
+        /// Pyramid height (as magnify --depth).
+        #[arg(long)]
+        depth: Option<String>,
+        /// Storage of the Butterworth state: f32 or f16.
+        #[arg(long, value_enum, default_value = "f32")]
+        state_precision: PrecisionArg,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -969,6 +995,8 @@ fn bench(
     orientations: Option<usize>,
     temporal: TemporalArg,
     order: usize,
+    depth: Option<&str>,
+    state_precision: PrecisionArg,
     json: bool,
 ) -> Result<()> {
     use phasemag::magnify::Magnifier;
@@ -989,9 +1017,10 @@ fn bench(
     p.pyramid = PyramidSpec {
         kind: pyramid.into(),
         orientations,
-        depth: Depth::Auto,
+        depth: parse_depth(depth)?,
         pad: Pad::default(),
     };
+    p.state_precision = state_precision.into();
     p.temporal = match temporal {
         TemporalArg::Ideal => Temporal::Ideal,
         TemporalArg::Butterworth => Temporal::Butterworth { order },
@@ -1023,6 +1052,8 @@ fn bench(
         "frames": frames,
         "pyramid": format!("{pyramid:?}"),
         "temporal": format!("{temporal:?}"),
+        "depth": p.pyramid.depth.to_string(),
+        "state_precision": p.state_precision,
         "frames_per_s": frames as f64 / secs,
         "ms_per_frame": 1e3 * secs / frames as f64,
         "setup_s": setup_s,
@@ -1557,8 +1588,21 @@ fn main() -> ExitCode {
             orientations,
             temporal,
             order,
+            depth,
+            state_precision,
             json,
-        } => bench(width, height, frames, pyramid, orientations, temporal, order, json),
+        } => bench(
+            width,
+            height,
+            frames,
+            pyramid,
+            orientations,
+            temporal,
+            order,
+            depth.as_deref(),
+            state_precision,
+            json,
+        ),
         Command::Shard {
             input,
             tasks,

@@ -67,6 +67,19 @@ pub struct MagnifyParams {
     /// Device memory the ideal filter's state may take, bytes; a clip that needs more is
     /// processed in several passes over band groups, with partial frames summed on the host.
     pub state_budget_bytes: u64,
+    /// Storage of the Butterworth state (f16 halves its memory and traffic).
+    pub state_precision: StatePrecision,
+}
+
+/// How the streaming filter's state is stored on the GPU (arithmetic is always f32).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum StatePrecision {
+    /// 32-bit floats.
+    #[default]
+    F32,
+    /// IEEE binary16, two per u32 (`pack2x16float`, core WGSL: every adapter). Butterworth only.
+    F16,
 }
 
 impl MagnifyParams {
@@ -83,6 +96,7 @@ impl MagnifyParams {
             reference: 0,
             keep_highpass: false,
             state_budget_bytes: 2 << 30,
+            state_precision: StatePrecision::F32,
         }
     }
 
@@ -121,6 +135,13 @@ impl MagnifyParams {
             if !(1..=10).contains(&order) {
                 return Err(Error::param("order", format!("must be 1..10, got {order}")));
             }
+        }
+        if self.state_precision == StatePrecision::F16 && self.temporal == Temporal::Ideal {
+            return Err(Error::param(
+                "state-precision",
+                "f16 state is for the streaming Butterworth filter (the ideal filter's DFT \
+                 accumulators need f32); use --temporal butterworth or --state-precision f32",
+            ));
         }
         Ok(())
     }
@@ -262,7 +283,10 @@ impl Magnifier {
         let pyramid = coefs * (8 + 8 + 4) + full * (4 + 4 + 8 + 8 + 4);
         let phase = coefs * (8 + 4) + if params.sigma > 0.0 { coefs * 8 } else { 0 };
         let temporal_state = match params.temporal {
-            Temporal::Butterworth { order } => coefs * 8 * order as u64,
+            Temporal::Butterworth { order } => match params.state_precision {
+                StatePrecision::F32 => coefs * 8 * order as u64,
+                StatePrecision::F16 => coefs * 4 * order as u64,
+            },
             Temporal::Ideal => {
                 let bins = ideal_kept_bins(clip_len, params.fps, params.band.0, params.band.1)?;
                 let positive = bins.iter().filter(|&&j| 2 * j < clip_len).count() as u64;
@@ -381,13 +405,26 @@ impl Magnifier {
             Access::Read,
             Access::Uniform,
         ];
+        let f16_state = params.state_precision == StatePrecision::F16;
+        let phase_body = |f16: bool| {
+            format!(
+                "{}\n{}",
+                if f16 {
+                    shaders::STATE_F16
+                } else {
+                    shaders::STATE_F32
+                },
+                shaders::PHASE
+            )
+        };
+        let (body32, body16) = (phase_body(false), phase_body(true));
         let (k_phase, k_phase_synth) = match params.temporal {
             Temporal::Butterworth { .. } => (
                 element_kernel(
                     gpu,
                     "phase butterworth",
                     &phase_consts(0),
-                    shaders::PHASE,
+                    if f16_state { &body16 } else { &body32 },
                     &phase_acc,
                 )?,
                 None,
@@ -397,14 +434,14 @@ impl Magnifier {
                     gpu,
                     "phase ideal accumulate",
                     &phase_consts(1),
-                    shaders::PHASE,
+                    &body32,
                     &phase_acc,
                 )?,
                 Some(element_kernel(
                     gpu,
                     "phase ideal synthesis",
                     &phase_consts(2),
-                    shaders::PHASE,
+                    &body32,
                     &phase_acc,
                 )?),
             ),
@@ -465,6 +502,8 @@ impl Magnifier {
             let dphi = gpu.buffer("filtered phase", (n * 4) as u64)?;
             let state_len = match (active[l], params.temporal) {
                 (false, _) => 0,
+                // f16: one u32 holds a section's (z1, z2).
+                (true, Temporal::Butterworth { .. }) if f16_state => nsec * n,
                 (true, Temporal::Butterworth { .. }) => 2 * nsec * n,
                 (true, Temporal::Ideal) => 2 * bins.len() * n,
             };
