@@ -7,7 +7,7 @@ CARGO ?= cargo
 export XDG_RUNTIME_DIR ?= /tmp/phasemag-xdg
 BIN := target/release/phasemag
 
-.PHONY: demo demo-real test setup setup-tools gpu-driver build bench
+.PHONY: demo demo-real test test-slurm setup setup-tools gpu-driver build bench
 
 # The built-in Table 1 study, sized to finish on a 2-core machine with the software driver
 # (lavapipe) in under 15 minutes; the report says what was reduced. On a real GPU, try
@@ -53,7 +53,13 @@ test: setup
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --all-targets -- -D warnings
 	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release
+	$(MAKE) test-slurm
 	$(CARGO) bench --no-run
+
+# A live one-node Slurm cluster on this machine (installs slurm-wlm and munge; needs root) runs
+# docs/phasemag-array.sbatch as a 3-task job array; the stitched result must equal one run.
+test-slurm: setup
+	bash tests/slurm/local-cluster.sh
 
 bench: setup
 	$(CARGO) bench

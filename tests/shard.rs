@@ -111,3 +111,38 @@ fn shards_concatenate_into_one_run() {
         assert!(worst <= tol, "{temporal}: {worst}");
     }
 }
+
+/// Run by `make test-slurm` (tests/slurm/local-cluster.sh) after a live one-node Slurm cluster
+/// ran docs/phasemag-array.sbatch as a 3-task job array: the stitched frames equal a single
+/// run's within 1e-3 of full scale (Butterworth after the script's warm-up).
+#[test]
+#[ignore = "needs the Slurm job array of tests/slurm/local-cluster.sh (make test-slurm)"]
+fn slurm_job_array_equals_single_run() {
+    let spec = std::env::var("PHASEMAG_SLURM_COMPARE")
+        .expect("PHASEMAG_SLURM_COMPARE=stitched_dir:single_dir (set by make test-slurm)");
+    let (a, b) = spec.split_once(':').expect("two directories");
+    let (a, b) = (Path::new(a), Path::new(b));
+    let count = |d: &Path| {
+        std::fs::read_dir(d)
+            .unwrap()
+            .filter(|e| {
+                e.as_ref()
+                    .unwrap()
+                    .file_name()
+                    .to_string_lossy()
+                    .starts_with("frame_")
+            })
+            .count()
+    };
+    let n = count(b);
+    assert!(n > 0);
+    assert_eq!(count(a), n, "stitched frame count");
+    let mut worst = 0.0f64;
+    for t in 0..n {
+        for (p, q) in frame(a, t).iter().zip(&frame(b, t)) {
+            worst = worst.max((*p as f64 - *q as f64).abs() / 65535.0);
+        }
+    }
+    eprintln!("Slurm job array vs single run: {n} frames, worst difference {worst:.2e} of full scale");
+    assert!(worst <= 1e-3, "{worst}");
+}
