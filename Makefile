@@ -7,7 +7,7 @@ CARGO ?= cargo
 export XDG_RUNTIME_DIR ?= /tmp/phasemag-xdg
 BIN := target/release/phasemag
 
-.PHONY: demo demo-real test test-slurm setup setup-tools gpu-driver build bench
+.PHONY: demo demo-real test test-slurm test-long setup setup-tools gpu-driver build bench
 
 # The built-in Table 1 study, sized to finish on a 2-core machine with the software driver
 # (lavapipe) in under 15 minutes; the report says what was reduced. On a real GPU, try
@@ -63,3 +63,7 @@ test-slurm: setup
 
 bench: setup
 	$(CARGO) bench
+
+# The 5,000-frame streaming memory check (about 10 minutes on lavapipe; not part of make test).
+test-long: setup
+	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release --test long_stream -- --ignored --nocapture

@@ -1,0 +1,92 @@
+//! Memory stays flat while a long clip streams through the pipelined magnifier (Butterworth,
+//! 128×128, half-octave): host RSS (which on lavapipe includes device memory) at the checkpoint
+//! and at the end differ by less than 16 MiB, and the device-memory plan does not depend on the
+//! clip length. The suite runs 1,000 frames (checkpoint at 250); `make test-long` runs the
+//! issue's 5,000 (checkpoint at 1,000).
+
+mod common;
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use common::gpu;
+use phasemag::fft::FftEngine;
+use phasemag::frame::Frame;
+use phasemag::magnify::driver::magnify_clip;
+use phasemag::magnify::{Magnifier, MagnifyParams, Temporal};
+use phasemag::video::synth::{render_frame, SynthParams};
+
+fn rss_kib() -> u64 {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap();
+    s.lines()
+        .find(|l| l.starts_with("VmRSS:"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|v| v.parse().ok())
+        .unwrap()
+}
+
+fn stream(frames: usize, checkpoint: usize) {
+    let Some(g) = gpu() else { return };
+    let fft = FftEngine::new(g);
+    let sp = SynthParams {
+        width: 128,
+        height: 128,
+        box_size: 56.0,
+        p2p: 1.0,
+        ..SynthParams::default()
+    };
+    let distinct: Vec<Vec<f32>> = (0..25).map(|t| render_frame(&sp, sp.time(t)).data).collect();
+    let mut p = MagnifyParams::new(10.0, (4.0, 6.0), 125.0);
+    p.temporal = Temporal::Butterworth { order: 2 };
+    let plan_short = Magnifier::memory_estimate(128, 128, &p, 100).unwrap().total;
+    let plan_long = Magnifier::memory_estimate(128, 128, &p, frames).unwrap().total;
+    assert_eq!(plan_short, plan_long, "device memory must not depend on the clip length");
+    let at_checkpoint = AtomicU64::new(0);
+    let mut sum = 0.0f64;
+    let mut written = 0usize;
+    let t0 = std::time::Instant::now();
+    magnify_clip(
+        g,
+        &fft,
+        &p,
+        &phasemag::denoise::Denoise::None,
+        frames,
+        |t| {
+            if t == checkpoint {
+                at_checkpoint.store(rss_kib(), Ordering::Relaxed);
+            }
+            Ok(Frame::grey(128, 128, distinct[t % 25].clone()))
+        },
+        |_, _, f| {
+            sum += f.data[128 * 64 + 64] as f64;
+            written += 1;
+            Ok(())
+        },
+    )
+    .unwrap();
+    let end = rss_kib();
+    let mid = at_checkpoint.load(Ordering::Relaxed);
+    let secs = t0.elapsed().as_secs_f64();
+    eprintln!(
+        "{frames} frames of 128×128 (Butterworth, half-octave): host RSS {mid} KiB at frame \
+         {checkpoint}, {end} KiB at frame {frames} ({:+} KiB); device plan {:.1} MiB for any \
+         length; {:.1} frames/s",
+        end as i64 - mid as i64,
+        plan_long as f64 / 1048576.0,
+        frames as f64 / secs
+    );
+    assert_eq!(written, frames);
+    assert!(sum.is_finite());
+    assert!(mid > 0);
+    assert!(end < mid + 16 * 1024, "RSS grew from {mid} to {end} KiB");
+}
+
+#[test]
+fn thousand_frames_stream_in_flat_memory() {
+    stream(1000, 250);
+}
+
+#[test]
+#[ignore = "5,000 frames take ~10 minutes on lavapipe: make test-long"]
+fn five_thousand_frames_stream_in_flat_memory() {
+    stream(5000, 1000);
+}
