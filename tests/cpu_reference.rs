@@ -105,6 +105,7 @@ fn deep_octave_round_trip() {
         kind: Pyramid::Octave,
         orientations: None,
         depth: Depth::Levels(6),
+        pad: Default::default(),
     };
     let b = FilterBank::new(h, w, &spec).unwrap();
     let x: Vec<f64> = noise(h * w, 3).iter().map(|v| v + 5.0).collect();

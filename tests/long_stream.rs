@@ -34,12 +34,19 @@ fn stream(frames: usize, checkpoint: usize) {
         p2p: 1.0,
         ..SynthParams::default()
     };
-    let distinct: Vec<Vec<f32>> = (0..25).map(|t| render_frame(&sp, sp.time(t)).data).collect();
+    let distinct: Vec<Vec<f32>> = (0..25)
+        .map(|t| render_frame(&sp, sp.time(t)).data)
+        .collect();
     let mut p = MagnifyParams::new(10.0, (4.0, 6.0), 125.0);
     p.temporal = Temporal::Butterworth { order: 2 };
     let plan_short = Magnifier::memory_estimate(128, 128, &p, 100).unwrap().total;
-    let plan_long = Magnifier::memory_estimate(128, 128, &p, frames).unwrap().total;
-    assert_eq!(plan_short, plan_long, "device memory must not depend on the clip length");
+    let plan_long = Magnifier::memory_estimate(128, 128, &p, frames)
+        .unwrap()
+        .total;
+    assert_eq!(
+        plan_short, plan_long,
+        "device memory must not depend on the clip length"
+    );
     let at_checkpoint = AtomicU64::new(0);
     let mut sum = 0.0f64;
     let mut written = 0usize;

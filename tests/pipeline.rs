@@ -46,13 +46,13 @@ fn frames_in_flight_match_one_at_a_time() {
     let mut b = Magnifier::new(g, &fft, h, w, &p, n).unwrap();
     b.set_reference(g, &frames[0]).unwrap();
     let mut many = Vec::new();
-    for t in 0..n {
+    for (t, frame) in frames.iter().enumerate() {
         if b.in_flight() == FRAMES_IN_FLIGHT {
             // A further frame is refused until one is collected.
-            assert!(b.submit(g, t, &frames[t]).is_err());
+            assert!(b.submit(g, t, frame).is_err());
             many.push(b.collect(g).unwrap());
         }
-        b.submit(g, t, &frames[t]).unwrap();
+        b.submit(g, t, frame).unwrap();
     }
     assert_eq!(b.in_flight(), FRAMES_IN_FLIGHT);
     while let Some(o) = b.flush(g).unwrap() {
@@ -138,5 +138,8 @@ fn pipeline_output_in_order_and_errors_stop_it() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("disk full"), "{e}");
-    assert!(reads < 30, "{reads} of 60 frames read after the writer failed at frame 2");
+    assert!(
+        reads < 30,
+        "{reads} of 60 frames read after the writer failed at frame 2"
+    );
 }

@@ -26,6 +26,7 @@ fn spec(kind: Pyramid, k: Option<usize>, depth: Depth) -> PyramidSpec {
         kind,
         orientations: k,
         depth,
+        pad: Default::default(),
     }
 }
 

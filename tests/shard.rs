@@ -143,6 +143,8 @@ fn slurm_job_array_equals_single_run() {
             worst = worst.max((*p as f64 - *q as f64).abs() / 65535.0);
         }
     }
-    eprintln!("Slurm job array vs single run: {n} frames, worst difference {worst:.2e} of full scale");
+    eprintln!(
+        "Slurm job array vs single run: {n} frames, worst difference {worst:.2e} of full scale"
+    );
     assert!(worst <= 1e-3, "{worst}");
 }

@@ -48,8 +48,12 @@ fn f16_state_costs_little_accuracy() {
     let half = run(StatePrecision::F16);
     let mut worst = f64::INFINITY;
     for t in 30..n {
-        let mse: f64 =
-            full[t].iter().zip(&half[t]).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / (h * w) as f64;
+        let mse: f64 = full[t]
+            .iter()
+            .zip(&half[t])
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            / (h * w) as f64;
         worst = worst.min(10.0 * (1.0 / mse.max(1e-30)).log10());
     }
     // Magnified motion after settling (frames 30..): amplitude of the fitted sinusoid.
@@ -68,7 +72,10 @@ fn f16_state_costs_little_accuracy() {
         100.0 * (m16 / m32 - 1.0)
     );
     assert!(worst >= 40.0, "PSNR {worst}");
-    assert!(worst < 150.0, "f16 output identical to f32: is the f16 path in use?");
+    assert!(
+        worst < 150.0,
+        "f16 output identical to f32: is the f16 path in use?"
+    );
     assert!((m16 / m32 - 1.0).abs() < 0.01, "{m16} vs {m32}");
 
     let mut p = MagnifyParams::new(alpha, (2.0, 4.0), fs);

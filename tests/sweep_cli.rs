@@ -152,7 +152,12 @@ fn fidelity_study_over_banks_and_depths() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in ["fidelity.csv", "fidelity_alpha.csv", "gabor_levels.csv", "fidelity.png"] {
+    for f in [
+        "fidelity.csv",
+        "fidelity_alpha.csv",
+        "gabor_levels.csv",
+        "fidelity.png",
+    ] {
         assert!(out.join(f).exists(), "missing {f}");
     }
     let text = std::fs::read_to_string(out.join("fidelity.csv")).unwrap();
@@ -166,7 +171,9 @@ fn fidelity_study_over_banks_and_depths() {
     let psi = |bank: &str, depth: &str, tracker: &str| -> (f64, f64, f64) {
         let r = rows
             .iter()
-            .find(|r| r[col("bank")] == bank && r[col("depth")] == depth && r[col("tracker")] == tracker)
+            .find(|r| {
+                r[col("bank")] == bank && r[col("depth")] == depth && r[col("tracker")] == tracker
+            })
             .unwrap_or_else(|| panic!("no row {bank} {depth} {tracker}"));
         let v = |n: &str| r[col(n)].parse::<f64>().unwrap();
         (v("psi"), v("r2"), v("psi_self"))
@@ -175,13 +182,24 @@ fn fidelity_study_over_banks_and_depths() {
         for tracker in ["phase", "klt"] {
             let (p0, _, _) = psi(bank, "ref", tracker);
             let (p2, r2, s2) = psi(bank, "ref+2", tracker);
-            eprintln!("{bank} {tracker}: ψ ref {p0:.3}, ref+2 {p2:.3} (R² {r2:.4}, ψ_self {s2:.3})");
-            assert!((p2 - 1.0).abs() < (p0 - 1.0).abs(), "{bank} {tracker}: deeper is not closer");
-            assert!((s2 - p2).abs() <= 0.02, "{bank} {tracker}: ψ_self {s2} vs ψ {p2}");
+            eprintln!(
+                "{bank} {tracker}: ψ ref {p0:.3}, ref+2 {p2:.3} (R² {r2:.4}, ψ_self {s2:.3})"
+            );
+            assert!(
+                (p2 - 1.0).abs() < (p0 - 1.0).abs(),
+                "{bank} {tracker}: deeper is not closer"
+            );
+            assert!(
+                (s2 - p2).abs() <= 0.02,
+                "{bank} {tracker}: ψ_self {s2} vs ψ {p2}"
+            );
         }
     }
     let (p, r2, _) = psi("half-octave", "ref+2", "phase");
-    assert!((p - 1.0).abs() <= 0.05 && r2 >= 0.999, "half-octave ref+2 phase: ψ {p}, R² {r2}");
+    assert!(
+        (p - 1.0).abs() <= 0.05 && r2 >= 0.999,
+        "half-octave ref+2 phase: ψ {p}, R² {r2}"
+    );
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("Fidelity by pyramid") && md.contains("Self-calibration"));
 }

@@ -140,7 +140,12 @@ struct MagnifyArgs {
     max_state_mib: u64,
     /// Storage of the Butterworth filter state on the GPU: f32, or f16 (half the memory and
     /// traffic; see README for its measured accuracy cost).
-    #[arg(long, value_enum, default_value = "f32", help_heading = "Magnification")]
+    #[arg(
+        long,
+        value_enum,
+        default_value = "f32",
+        help_heading = "Magnification"
+    )]
     state_precision: PrecisionArg,
 }
 

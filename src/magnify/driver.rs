@@ -20,10 +20,13 @@ use crate::gpu::Gpu;
 /// Depth of the reader and writer queues, frames.
 pub const QUEUE_FRAMES: usize = 4;
 
-/// A decoded frame ready for the GPU: index, luma, and the chroma planes of a colour frame.
-type Decoded = (usize, Vec<f32>, Option<(Vec<f32>, Vec<f32>)>);
+/// The I and Q planes of a colour frame (YIQ), kept beside its luma while it is magnified.
+type Chroma = Option<(Vec<f32>, Vec<f32>)>;
 
-fn split_luma(f: Frame) -> (Vec<f32>, Option<(Vec<f32>, Vec<f32>)>) {
+/// A decoded frame ready for the GPU: index, luma, chroma.
+type Decoded = (usize, Vec<f32>, Chroma);
+
+fn split_luma(f: Frame) -> (Vec<f32>, Chroma) {
     if f.channels == 3 {
         let [y, i, q] = rgb_to_yiq(&f.data);
         (y, Some((i, q)))
@@ -188,7 +191,7 @@ pub fn magnify_range(
     let pb = progress((range.end - first) as u64, "magnifying");
     let kept = range.start;
     let result = std::thread::scope(|s| -> Result<()> {
-        type Done = (usize, Vec<Vec<f32>>, Option<(Vec<f32>, Vec<f32>)>);
+        type Done = (usize, Vec<Vec<f32>>, Chroma);
         let (wtx, wrx) = crossbeam_channel::bounded::<Done>(QUEUE_FRAMES);
         let pbw = pb.clone();
         let write = &mut write;
@@ -212,17 +215,15 @@ pub fn magnify_range(
             }
             Ok(())
         });
-        let mut waiting: std::collections::VecDeque<(usize, Option<(Vec<f32>, Vec<f32>)>)> =
-            Default::default();
-        let hand_over = |mag: &mut Magnifier,
-                         waiting: &mut std::collections::VecDeque<_>|
-         -> Result<()> {
-            let outs = mag.collect(gpu)?;
-            let (t, iq) = waiting.pop_front().expect("a frame in flight");
-            // A closed queue means the writer stopped on an error (returned below).
-            wtx.send((t, outs, iq))
-                .map_err(|_| Error::param("output", "the writer stopped"))
-        };
+        let mut waiting: std::collections::VecDeque<(usize, Chroma)> = Default::default();
+        let hand_over =
+            |mag: &mut Magnifier, waiting: &mut std::collections::VecDeque<_>| -> Result<()> {
+                let outs = mag.collect(gpu)?;
+                let (t, iq) = waiting.pop_front().expect("a frame in flight");
+                // A closed queue means the writer stopped on an error (returned below).
+                wtx.send((t, outs, iq))
+                    .map_err(|_| Error::param("output", "the writer stopped"))
+            };
         let gpu_result = with_reader(first..range.end, &mut read, &check, |(t, y, iq)| {
             if mag.in_flight() >= FRAMES_IN_FLIGHT {
                 hand_over(&mut mag, &mut waiting)?;

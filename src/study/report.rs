@@ -165,7 +165,11 @@ pub fn write_report(
     {
         // Measured / expected vs α: one series per variant and tracker (no enhancement, or the
         // first enhancement swept).
-        let d0 = r.rows.first().map(|x| x.denoise.clone()).unwrap_or_default();
+        let d0 = r
+            .rows
+            .first()
+            .map(|x| x.denoise.clone())
+            .unwrap_or_default();
         let trackers: Vec<String> = {
             let mut t: Vec<String> = r.rows.iter().map(|x| x.tracker.clone()).collect();
             t.sort();
@@ -680,7 +684,10 @@ fn fidelity_markdown(r: &SweepResult) -> String {
          magnified half amplitude (1+α)·δ'/2 of the smallest and largest α (gabor_levels.csv \
          has every α):\n"
     );
-    let _ = writeln!(m, "| pyramid | level | ω₀ (cycles/px) | λ (px) | σ (px) | L1 (α min) | L1 (α max) |");
+    let _ = writeln!(
+        m,
+        "| pyramid | level | ω₀ (cycles/px) | λ (px) | σ (px) | L1 (α min) | L1 (α max) |"
+    );
     let _ = writeln!(m, "|---|---|---|---|---|---|---|");
     for v in &r.fidelity {
         for l in &v.gabor {
