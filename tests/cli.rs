@@ -137,6 +137,28 @@ fn magnify_bad_input() {
         "4,70",
     ]));
     assert!(e.contains("band"), "{e}");
+    // Impossible pyramid, padding and state options: one line naming the option.
+    for (args, word) in [
+        (vec!["--depth", "deep"], "depth"),
+        (vec!["--depth", "+40"], "pad"),
+        (vec!["--pad", "mirror"], "pad"),
+        (vec!["--state-precision", "f16"], "butterworth"),
+    ] {
+        let e = one_line_failure(
+            pm().args([
+                "magnify",
+                s.to_str().unwrap(),
+                "-o",
+                o,
+                "--alpha",
+                "2",
+                "--band",
+                "4,6",
+            ])
+            .args(&args),
+        );
+        assert!(e.to_lowercase().contains(word), "{args:?}: {e}");
+    }
     let empty = tmp.path().join("empty");
     std::fs::create_dir(&empty).unwrap();
     one_line_failure(pm().args([

@@ -96,7 +96,7 @@ struct MagnifyArgs {
     /// plus 2, capped at the deepest with support; chosen by measurement, see README), ref (the
     /// reference rule), max (deepest with support), a number, or +N (N octaves over ref; pad
     /// small frames for room).
-    #[arg(long, help_heading = "Pyramid")]
+    #[arg(long, visible_alias = "levels", help_heading = "Pyramid")]
     depth: Option<String>,
     /// Keep the high-pass residual (the reference method drops it).
     #[arg(long, help_heading = "Pyramid")]
@@ -262,7 +262,7 @@ struct PadArgs {
     /// Pad frames before the pyramid: reflect (half-sample mirror), zero, or none (the
     /// reference method); cropped back on output.
     #[arg(long, default_value = "none", help_heading = "Pyramid")]
-    pad: PadMode,
+    pad: String,
     /// Margin per side in px (default: 16 px, or more so the padded frame's reference depth
     /// holds the requested --depth, then the next FFT-friendly size).
     #[arg(long, help_heading = "Pyramid")]
@@ -270,11 +270,11 @@ struct PadArgs {
 }
 
 impl PadArgs {
-    fn pad(&self) -> Pad {
-        Pad {
-            mode: self.pad,
+    fn pad(&self) -> Result<Pad> {
+        Ok(Pad {
+            mode: self.pad.parse::<PadMode>()?,
             margin_px: self.pad_px,
-        }
+        })
     }
 }
 
@@ -328,7 +328,7 @@ impl MagnifyArgs {
         p.attenuate = self.attenuate;
         p.reference = self.reference;
         p.keep_highpass = self.keep_highpass;
-        p.pyramid.pad = self.pad.pad();
+        p.pyramid.pad = self.pad.pad()?;
         p.state_precision = self.state_precision.into();
         p.state_budget_bytes = self.max_state_mib.saturating_mul(1 << 20);
         p.validate()?;
@@ -639,7 +639,7 @@ struct SweepArgs {
     orientations: Option<usize>,
     /// Pyramid height: auto (ref+2 capped at max; default), ref, max, a number of octaves, or
     /// +N (N octaves over ref).
-    #[arg(long, help_heading = "Sweep")]
+    #[arg(long, visible_alias = "levels", help_heading = "Sweep")]
     depth: Option<String>,
     #[command(flatten)]
     pad: PadArgs,
@@ -869,7 +869,7 @@ fn sweep(a: &SweepArgs) -> Result<()> {
         a.temporal,
         a.order,
     )?;
-    mp.pyramid.pad = a.pad.pad();
+    mp.pyramid.pad = a.pad.pad()?;
     let banks: Vec<Pyramid> = match &a.pyramids {
         None => vec![mp.pyramid.kind],
         Some(list) => list
@@ -932,10 +932,11 @@ fn sweep(a: &SweepArgs) -> Result<()> {
     };
     let gpu = Gpu::new()?;
     eprintln!(
-        "phasemag: sweep of {} α × {} enhancements × {} trackers over {} frames of {}×{} on {}",
+        "phasemag: sweep of {} α × {} enhancements × {} trackers × {} pyramids over {} frames of {}×{} on {}",
         alphas.len(),
         params.denoise.len(),
         params.trackers.len(),
+        combos.len(),
         info.frames,
         info.width,
         info.height,
@@ -961,7 +962,7 @@ fn sweep(a: &SweepArgs) -> Result<()> {
             "pyramid": format!("{:?}", a.pyramid),
             "orientations": a.orientations,
             "depth": a.depth,
-            "pad": a.pad.pad(),
+            "pad": combos[0].pad,
             "variants": combos.iter().map(phasemag::study::sweep::variant_label).collect::<Vec<_>>(),
             "sigma": a.sigma,
             "temporal": format!("{:?}", a.temporal),
