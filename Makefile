@@ -12,7 +12,7 @@ BIN := target/release/phasemag
 # The built-in Table 1 study, sized to finish on a 2-core machine with the software driver
 # (lavapipe) in under 15 minutes; the report says what was reduced. On a real GPU, try
 # `target/release/phasemag sweep -o report/` for the full 1000×500, 125-frame clip.
-DEMO_ARGS ?= --scale 0.5 --frames 25 --max-iter 30
+DEMO_ARGS ?= --scale 0.5 --frames 25 --max-iter 30 --alphas 0:12:2 --depths auto,ref
 
 # Install the software Vulkan driver (lavapipe) when phasemag finds no GPU adapter.
 gpu-driver: build
