@@ -8,7 +8,9 @@
 # proctrack/linuxproc, task/none, three "gpu" generic resources backed by stand-in files, state and
 # spool under a temporary directory, private ports); submits a 3-task array for a small
 # synthetic clip; waits for it; and stops every daemon it started, by pid, however it exits.
-# Needs root. PHASEMAG_SKIP_SLURM=1 skips it (with a message) where that is impossible.
+# Needs root (or password-less sudo). Where that or the packages cannot be had, it says so loudly
+# and skips, unless PHASEMAG_REQUIRE_SLURM=1 (then that is a failure); PHASEMAG_SKIP_SLURM=1
+# skips it on purpose. Once the daemons can be started, any failure fails.
 set -euo pipefail
 
 root=$(cd "$(dirname "$0")/../.." && pwd)
@@ -19,14 +21,25 @@ if [ "${PHASEMAG_SKIP_SLURM:-0}" = 1 ]; then
     say "SKIPPED (PHASEMAG_SKIP_SLURM=1)"
     exit 0
 fi
+cannot() {
+    if [ "${PHASEMAG_REQUIRE_SLURM:-0}" = 1 ]; then
+        say "FAILED: $*"
+        exit 1
+    fi
+    say "SKIPPED, NOT TESTED: $* (PHASEMAG_REQUIRE_SLURM=1 makes this a failure)"
+    exit 0
+}
 if [ "$(id -u)" != 0 ]; then
-    say "needs root to start slurmctld, slurmd and munged; run as root or set PHASEMAG_SKIP_SLURM=1"
-    exit 1
+    if command -v sudo >/dev/null && sudo -n true 2>/dev/null; then
+        exec sudo -n --preserve-env=PATH,HOME,CARGO_HOME,RUSTUP_HOME,XDG_RUNTIME_DIR,PHASEMAG,PHASEMAG_REQUIRE_SLURM bash "$0" "$@"
+    fi
+    cannot "starting slurmctld, slurmd and munged needs root (or password-less sudo)"
 fi
 if ! command -v slurmctld >/dev/null || ! command -v slurmd >/dev/null || ! command -v munged >/dev/null; then
-    command -v apt-get >/dev/null || { say "slurm-wlm and munge are missing and this is not Debian/Ubuntu"; exit 1; }
+    command -v apt-get >/dev/null || cannot "slurm-wlm and munge are missing and this is not Debian/Ubuntu"
     say "installing slurm-wlm and munge"
-    apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q slurm-wlm munge >/dev/null
+    { apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q slurm-wlm munge >/dev/null; } \
+        || cannot "apt-get could not install slurm-wlm and munge"
 fi
 [ -x "$BIN" ] || { say "no phasemag binary at $BIN (run cargo build --release)"; exit 1; }
 
