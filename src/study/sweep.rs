@@ -5,6 +5,11 @@
 //! amplification and the collapse run again. Every magnified frame is enhanced by each
 //! denoise method and tracked by each tracker as it is produced, so memory is bounded by the
 //! trackers' reference state, not by the clip length.
+//!
+//! The fidelity study repeats this for further pyramids ([`SweepParams::variants`]: bank, depth,
+//! padding) and reports, per variant, ψ, R², the self-calibrated ψ (δ' from phase-based tracking
+//! of the unmagnified recording instead of the truth), measured/expected at every α and the
+//! Gabor model (Eq. 7) of each level ([`VariantResult`]).
 
 use std::sync::Arc;
 use std::time::Instant;
