@@ -93,7 +93,7 @@ fn thousand_frames_stream_in_flat_memory() {
 }
 
 #[test]
-#[ignore = "5,000 frames take ~10 minutes on lavapipe: make test-long"]
+#[ignore = "5,000 frames take ~7 minutes on lavapipe: make test-long"]
 fn five_thousand_frames_stream_in_flat_memory() {
     stream(5000, 1000);
 }
