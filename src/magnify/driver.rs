@@ -36,6 +36,19 @@ fn split_luma(f: Frame) -> (Vec<f32>, Chroma) {
     }
 }
 
+/// A magnified luma frame back in the input's channels (RGB from YIQ with the frame's chroma).
+fn output_frame(w: usize, h: usize, luma: Vec<f32>, chroma: &Chroma) -> Frame {
+    match chroma {
+        Some((i, q)) => Frame {
+            width: w,
+            height: h,
+            channels: 3,
+            data: yiq_to_rgb(&luma, i, q),
+        },
+        None => Frame::grey(w, h, luma),
+    }
+}
+
 /// Decode `range` on a reader thread and give each frame to `each` on this thread, in order.
 fn with_reader<R>(
     range: std::ops::Range<usize>,
@@ -199,16 +212,7 @@ pub fn magnify_range(
             for (t, outs, iq) in wrx {
                 if t >= kept {
                     for (a, out) in outs.into_iter().enumerate() {
-                        let frame = match &iq {
-                            Some((i, q)) => Frame {
-                                width: w,
-                                height: h,
-                                channels: 3,
-                                data: yiq_to_rgb(&out, i, q),
-                            },
-                            None => Frame::grey(w, h, out),
-                        };
-                        write(t, a, frame)?;
+                        write(t, a, output_frame(w, h, out, &iq))?;
                     }
                 }
                 pbw.inc(1);
@@ -325,11 +329,7 @@ fn magnify_in_passes(
         }
     };
     for t in range.clone() {
-        let f = read(t)?;
-        let iq = (f.channels == 3).then(|| {
-            let [_, i, q] = rgb_to_yiq(&f.data);
-            (i, q)
-        });
+        let (_, iq) = split_luma(read(t)?);
         for a in 0..na {
             let mut y = std::mem::take(&mut acc[(t - range.start) * na + a]);
             if let Some((b, i, o)) = &den {
@@ -337,16 +337,7 @@ fn magnify_in_passes(
                 b.run(gpu)?;
                 y = gpu.read(o, 0, n)?;
             }
-            let frame = match &iq {
-                Some((i, q)) => Frame {
-                    width: w,
-                    height: h,
-                    channels: 3,
-                    data: yiq_to_rgb(&y, i, q),
-                },
-                None => Frame::grey(w, h, y),
-            };
-            write(t, a, frame)?;
+            write(t, a, output_frame(w, h, y, &iq))?;
         }
     }
     Ok(())
