@@ -405,26 +405,21 @@ impl Magnifier {
             Access::Read,
             Access::Uniform,
         ];
+        // validate() keeps f16 state to Butterworth.
         let f16_state = params.state_precision == StatePrecision::F16;
-        let phase_body = |f16: bool| {
-            format!(
-                "{}\n{}",
-                if f16 {
-                    shaders::STATE_F16
-                } else {
-                    shaders::STATE_F32
-                },
-                shaders::PHASE
-            )
+        let state_src = if f16_state {
+            shaders::STATE_F16
+        } else {
+            shaders::STATE_F32
         };
-        let (body32, body16) = (phase_body(false), phase_body(true));
+        let body = format!("{state_src}\n{}", shaders::PHASE);
         let (k_phase, k_phase_synth) = match params.temporal {
             Temporal::Butterworth { .. } => (
                 element_kernel(
                     gpu,
                     "phase butterworth",
                     &phase_consts(0),
-                    if f16_state { &body16 } else { &body32 },
+                    &body,
                     &phase_acc,
                 )?,
                 None,
@@ -434,14 +429,14 @@ impl Magnifier {
                     gpu,
                     "phase ideal accumulate",
                     &phase_consts(1),
-                    &body32,
+                    &body,
                     &phase_acc,
                 )?,
                 Some(element_kernel(
                     gpu,
                     "phase ideal synthesis",
                     &phase_consts(2),
-                    &body32,
+                    &body,
                     &phase_acc,
                 )?),
             ),
