@@ -5,6 +5,7 @@
 //! issue's 5,000 (checkpoint at 1,000).
 
 mod common;
+mod video_common;
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -16,12 +17,7 @@ use phasemag::magnify::{Magnifier, MagnifyParams, Temporal};
 use phasemag::video::synth::{render_frame, SynthParams};
 
 fn rss_kib() -> u64 {
-    let s = std::fs::read_to_string("/proc/self/status").unwrap();
-    s.lines()
-        .find(|l| l.starts_with("VmRSS:"))
-        .and_then(|l| l.split_whitespace().nth(1))
-        .and_then(|v| v.parse().ok())
-        .unwrap()
+    video_common::rss_kb().expect("VmRSS in /proc/self/status")
 }
 
 fn stream(frames: usize, checkpoint: usize) {
