@@ -4,7 +4,7 @@
 mod common;
 
 use common::{gpu, rel_l2, Rng};
-use phasemag::fft::{Direction, FftEngine, Images, Strided};
+use phasemag::fft::{Direction, Execution, FftEngine, Images, Strided};
 use phasemag::gpu::{Batch, Gpu, GpuBuffer};
 use rustfft::num_complex::Complex64;
 use rustfft::FftPlanner;
@@ -82,7 +82,12 @@ fn poison(g: &Gpu, bytes: usize) -> GpuBuffer {
 #[test]
 fn rows_1d_all_sizes() {
     let Some(g) = gpu() else { return };
-    let eng = FftEngine::new(g);
+    for exec in [Execution::Passes, Execution::Workgroup] {
+        rows_1d(g, &FftEngine::with_execution(exec, exec), exec);
+    }
+}
+
+fn rows_1d(g: &Gpu, eng: &FftEngine, exec: Execution) {
     for &n in &[
         1usize, 2, 3, 5, 7, 8, 16, 64, 97, 360, 500, 1000, 1024, 4096, 1920, 499, 997,
     ] {
@@ -94,7 +99,7 @@ fn rows_1d_all_sizes() {
             let f = eng.bind(g, &buf, Strided::rows(n, batch, 0), dir).unwrap();
             let y = run(g, &f, &buf, &x);
             let e = rel_l2(&y, &reference_rows(&x, n, dir));
-            assert!(e <= 1e-5, "n={n} {dir:?}: rel L2 {e:e}");
+            assert!(e <= 1e-5, "n={n} {dir:?} {exec:?}: rel L2 {e:e}");
         }
     }
 }
@@ -102,7 +107,12 @@ fn rows_1d_all_sizes() {
 #[test]
 fn two_d_sizes() {
     let Some(g) = gpu() else { return };
-    let eng = FftEngine::new(g);
+    for exec in [Execution::Passes, Execution::Workgroup] {
+        two_d(g, &FftEngine::with_execution(exec, exec), exec);
+    }
+}
+
+fn two_d(g: &Gpu, eng: &FftEngine, exec: Execution) {
     for &(h, w, images) in &[
         (8usize, 8usize, 3usize),
         (64, 64, 2),
@@ -131,7 +141,7 @@ fn two_d_sizes() {
                 .unwrap();
             let y = run(g, &f, &buf, &x);
             let e = rel_l2(&y, &reference_2d(&x, h, w, images, dir));
-            assert!(e <= 1e-5, "{h}x{w}x{images} {dir:?}: rel L2 {e:e}");
+            assert!(e <= 1e-5, "{h}x{w}x{images} {dir:?} {exec:?}: rel L2 {e:e}");
         }
     }
 }

@@ -9,7 +9,8 @@ use phasemag::shaders::validate;
 #[test]
 fn fft_shaders_validate() {
     for dir in [Direction::Forward, Direction::Inverse] {
-        for radix in [1usize, 2, 3, 4, 5, 7, 8, 16] {
+        // Every radix the butterfly generator emits (composite ones up to 64).
+        for radix in (1usize..=64).filter(|&r| phasemag::fft::codegen::supported(r)) {
             for jfast in [true, false] {
                 let src = pass_source(radix * 4, radix, 4, dir, jfast);
                 validate(&format!("fft_pass r={radix}"), &src).unwrap_or_else(|e| panic!("{e}"));

@@ -1,16 +1,22 @@
 //! GPU execution of FFT plans: batched 1-D transforms over any strided layout, and 2-D
 //! transforms as rows then columns, all on buffers that stay on the device.
 //!
-//! Recipe per adapter: a length whose ping-pong pair fits in workgroup memory runs as one
-//! dispatch ([`crate::shaders::FFT_WG`]: one global read and write per element); longer lengths
-//! run one dispatch per Stockham pass through global memory; lengths with a prime factor above
-//! 7 use Bluestein around such an inner transform. Every dispatch covers the whole batch.
+//! Recipe per adapter ([`Execution`]): on GPUs a length whose ping-pong pair fits in workgroup
+//! memory runs as one dispatch ([`crate::shaders::FFT_WG`]: one global read and write per
+//! element). Otherwise — longer lengths, and every length on CPU adapters — one dispatch per
+//! Stockham pass through global memory, with the radices regrouped into as few passes as
+//! possible (radix ≤ [`PASS_MAX_RADIX`]) and each butterfly generated as straight-line code
+//! ([`super::codegen`]): on llvmpipe a pass costs its memory operations, so 1000 points in
+//! 2 passes (40·25) beat 4 in-workgroup passes (8·5·5·5) by 3×. Lengths with a prime factor
+//! above 7 use Bluestein around such an inner transform. Every dispatch covers the whole
+//! batch.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use bytemuck::{Pod, Zeroable};
 
+use super::codegen;
 use super::plan::{Direction, Planner, Recipe, Stockham};
 use crate::error::{Error, Result};
 use crate::gpu::{Access, AdapterClass, Batch, Bindings, Gpu, GpuBuffer, Kernel};
@@ -153,6 +159,9 @@ impl Images {
 
 const WG_X: u32 = 64;
 
+/// Largest radix of one global pass (fewer passes, each with more registers).
+pub const PASS_MAX_RADIX: usize = 64;
+
 struct Step {
     kernel: Arc<Kernel>,
     bindings: Bindings,
@@ -198,13 +207,27 @@ impl BoundFft {
     }
 }
 
-/// How column-like (strided) transforms are run; rows always prefer workgroup memory.
+/// How transforms that fit in workgroup memory are run (longer ones always use global passes).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ColumnRecipe {
-    /// Several columns per workgroup in workgroup memory when they fit.
+pub enum Execution {
+    /// The whole transform in workgroup memory, one dispatch (several transforms per
+    /// workgroup): one global read and write per element. Best where workgroup memory is real
+    /// on-chip memory (GPUs).
     Workgroup,
-    /// Global Stockham passes with neighbouring invocations on neighbouring columns.
+    /// Global Stockham passes of generated large-radix butterflies (radix ≤
+    /// [`PASS_MAX_RADIX`], so 2 passes up to 4096 points). Best on CPU adapters (llvmpipe),
+    /// where workgroup memory is ordinary memory and every access costs the same.
     Passes,
+}
+
+impl Execution {
+    fn from_env(var: &str, default: Execution) -> Execution {
+        match std::env::var(var).as_deref() {
+            Ok("workgroup") => Execution::Workgroup,
+            Ok("passes") => Execution::Passes,
+            _ => default,
+        }
+    }
 }
 
 /// Plans, compiles and binds FFTs; caches plans, kernels and scratch buffers.
@@ -212,7 +235,8 @@ pub struct FftEngine {
     planner: Planner,
     kernels: Mutex<HashMap<String, Arc<Kernel>>>,
     scratch: Mutex<HashMap<(u64, u32), GpuBuffer>>,
-    columns: ColumnRecipe,
+    rows: Execution,
+    columns: Execution,
 }
 
 impl std::fmt::Debug for FftEngine {
@@ -223,8 +247,33 @@ impl std::fmt::Debug for FftEngine {
     }
 }
 
-/// The WGSL source of one Stockham pass kernel.
+/// The WGSL source of one Stockham pass kernel (any radix the generator supports, see
+/// [`codegen::supported`]).
 pub fn pass_source(n: usize, radix: usize, ns: usize, dir: Direction, jfast: bool) -> String {
+    let mut body = String::new();
+    let mut xs = Vec::with_capacity(radix);
+    for r in 0..radix {
+        body.push_str(&format!(
+            "    let x{r} = src[base + (j + {r}u * NB) * lay.es];\n"
+        ));
+        if ns > 1 && r > 0 {
+            body.push_str(&format!(
+                "    let w{r} = tw[tb + {}u];\n    let xt{r} = cmul(x{r}, vec2<f32>(w{r}.x, DIR * w{r}.y));\n",
+                r - 1
+            ));
+            xs.push(format!("xt{r}"));
+        } else {
+            xs.push(format!("x{r}"));
+        }
+    }
+    let (code, out) = codegen::dft_code(&xs, dir);
+    body.push_str(&code);
+    for (r, y) in out.iter().enumerate() {
+        body.push_str(&format!(
+            "    dst[base + (o + {r}u * NS) * lay.es] = {y} * lay.scale;\n"
+        ));
+    }
+    let kernel = shaders::FFT_PASS.replace("    //@BUTTERFLY\n", &body);
     shaders::compose(
         &[
             Const::U32("N", n as u32),
@@ -234,12 +283,7 @@ pub fn pass_source(n: usize, radix: usize, ns: usize, dir: Direction, jfast: boo
             Const::U32("WG_X", WG_X),
             Const::Bool("JFAST", jfast),
         ],
-        &[
-            shaders::COMPLEX,
-            shaders::FFT_PARAMS,
-            shaders::DFT,
-            shaders::FFT_PASS,
-        ],
+        &[shaders::COMPLEX, shaders::FFT_PARAMS, &kernel],
     )
 }
 
@@ -283,21 +327,28 @@ pub fn bluestein_source(n: usize, mode: u32) -> String {
 }
 
 impl FftEngine {
-    /// An engine for `gpu`; the column recipe follows the adapter class unless
-    /// `PHASEMAG_FFT_COLUMNS=workgroup|passes` says otherwise.
+    /// An engine for `gpu`: workgroup-memory transforms on GPUs, global passes on CPU
+    /// adapters, unless `PHASEMAG_FFT_ROWS` / `PHASEMAG_FFT_COLUMNS` = `workgroup|passes` say
+    /// otherwise (rows: contiguous transforms; columns: strided ones).
     pub fn new(gpu: &Gpu) -> FftEngine {
-        let columns = match std::env::var("PHASEMAG_FFT_COLUMNS").as_deref() {
-            Ok("workgroup") => ColumnRecipe::Workgroup,
-            Ok("passes") => ColumnRecipe::Passes,
-            _ => match gpu.class() {
-                AdapterClass::Cpu => ColumnRecipe::Passes,
-                AdapterClass::Gpu => ColumnRecipe::Workgroup,
-            },
+        let default = match gpu.class() {
+            AdapterClass::Cpu => Execution::Passes,
+            AdapterClass::Gpu => Execution::Workgroup,
         };
+        FftEngine::with_execution(
+            Execution::from_env("PHASEMAG_FFT_ROWS", default),
+            Execution::from_env("PHASEMAG_FFT_COLUMNS", default),
+        )
+    }
+
+    /// An engine with the given execution for rows (contiguous transforms) and columns
+    /// (strided transforms).
+    pub fn with_execution(rows: Execution, columns: Execution) -> FftEngine {
         FftEngine {
             planner: Planner::new(),
             kernels: Mutex::new(HashMap::new()),
             scratch: Mutex::new(HashMap::new()),
+            rows,
             columns,
         }
     }
@@ -460,12 +511,13 @@ impl FftEngine {
         steps: &mut Vec<Step>,
     ) -> Result<()> {
         let n = layout.n;
-        let tw = gpu.buffer_from("fft twiddles", &plan.twiddles)?;
         let strided = layout.es != 1;
         let wg_bytes = gpu.workgroup_storage() as usize;
         let fits = 2 * n * 8 <= wg_bytes;
-        let use_wg = fits && (!strided || self.columns == ColumnRecipe::Workgroup);
+        let exec = if strided { self.columns } else { self.rows };
+        let use_wg = fits && exec == Execution::Workgroup;
         if use_wg {
+            let tw = gpu.buffer_from("fft twiddles", &plan.twiddles)?;
             // Transforms per workgroup: up to 2048 elements in flight, at least 1.
             let max_tpw = (wg_bytes / (16 * n)).max(1);
             let want = if strided { 16 } else { (1024 / n).max(1) };
@@ -500,6 +552,9 @@ impl FftEngine {
         // Global passes, ping-pong with a scratch of the data's size; an odd count gets a
         // radix-1 copy pass so the result lands back in `data`.
         let scratch = self.scratch(gpu, data.size(), scratch_slot)?;
+        let regrouped = codegen::pass_radices(n, PASS_MAX_RADIX).map(|r| Stockham::new(&r));
+        let plan = regrouped.as_ref().unwrap_or(plan);
+        let tw = gpu.buffer_from("fft twiddles", &plan.twiddles)?;
         let mut passes = plan.passes.clone();
         if passes.len() % 2 == 1 {
             passes.push(super::plan::Pass {

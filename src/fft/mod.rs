@@ -4,8 +4,9 @@
 //! Bluestein for lengths with larger prime factors. Forward is unnormalised, inverse is scaled
 //! by `1/N` per dimension.
 
+pub mod codegen;
 pub mod gpu;
 pub mod plan;
 
-pub use gpu::{BoundFft, ColumnRecipe, FftEngine, FftLayout, Images, Strided};
+pub use gpu::{BoundFft, Execution, FftEngine, FftLayout, Images, Strided};
 pub use plan::{next_fast_len, Direction, Plan1d, Planner};
