@@ -17,6 +17,10 @@ pub const FFT_PASS: &str = include_str!("../shaders/fft_pass.wgsl");
 pub const FFT_WG: &str = include_str!("../shaders/fft_wg.wgsl");
 /// Spectrum ↔ cropped bands of a pyramid level.
 pub const BAND: &str = include_str!("../shaders/band.wgsl");
+/// Band layout in the full spectrum (`BandParams`, `band_full_index`).
+pub const BAND_INDEX: &str = include_str!("../shaders/common/band_index.wgsl");
+/// Band load / accumulate hooks of the fused FFT passes.
+pub const FFT_BAND_IO: &str = include_str!("../shaders/fft_band_io.wgsl");
 /// Full-frame load, residual and store around the pyramid.
 pub const FRAME: &str = include_str!("../shaders/frame.wgsl");
 /// Phase difference, Butterworth IIR, ideal-filter accumulation and synthesis.

@@ -7,7 +7,7 @@ mod common;
 
 use common::cpu_ref::{self, Params, Temporal as CpuTemporal};
 use common::gpu;
-use phasemag::fft::FftEngine;
+use phasemag::fft::{Execution, FftEngine};
 use phasemag::magnify::{Magnifier, MagnifyParams, Temporal};
 use phasemag::pyramid::{FilterBank, Pyramid, PyramidSpec};
 use phasemag::temporal::Butterworth;
@@ -42,10 +42,17 @@ fn psnr(a: &[f32], b: &[f64]) -> f64 {
     10.0 * (1.0 / mse).log10()
 }
 
+/// Both FFT executions: global passes (band crop/multiply and accumulate fused into the first
+/// and last passes) and workgroup-memory transforms (separate band dispatches, as on GPUs).
 #[test]
 fn alpha_zero_round_trip_matches_cpu() {
     let Some(g) = gpu() else { return };
-    let fft = FftEngine::new(g);
+    for exec in [Execution::Passes, Execution::Workgroup] {
+        alpha_zero_round_trip(g, &FftEngine::with_execution(exec, exec), exec);
+    }
+}
+
+fn alpha_zero_round_trip(g: &phasemag::gpu::Gpu, fft: &FftEngine, exec: Execution) {
     for &(h, w) in &[(64usize, 64usize), (97, 131), (500, 1000)] {
         for kind in [Pyramid::Octave, Pyramid::HalfOctave] {
             for keep in [false, true] {
@@ -53,15 +60,18 @@ fn alpha_zero_round_trip_matches_cpu() {
                 let mut p = params(kind, 30.0, (1.0, 2.0), 0.0);
                 p.keep_highpass = keep;
                 p.temporal = Temporal::Butterworth { order: 1 };
-                let mag = Magnifier::new(g, &fft, h, w, &p, 1).unwrap();
+                let mag = Magnifier::new(g, fft, h, w, &p, 1).unwrap();
                 let out = mag.reconstruct(g, &to_f32(&x)).unwrap();
                 let bank = FilterBank::new(h, w, &PyramidSpec::new(kind)).unwrap();
                 let s = cpu_ref::spectrum(&x, h, w);
                 let bands = cpu_ref::build_from_spectrum(&s, &bank);
                 let expect = cpu_ref::collapse(&bands, &s, &bank, keep);
                 let e = rel_l2(&out, &expect);
-                eprintln!("{h}x{w} {kind:?} keep_highpass={keep}: rel L2 {e:.2e}");
-                assert!(e <= 1e-5, "{h}x{w} {kind:?} keep={keep}: rel L2 {e:e}");
+                eprintln!("{h}x{w} {kind:?} keep_highpass={keep} {exec:?}: rel L2 {e:.2e}");
+                assert!(
+                    e <= 1e-5,
+                    "{h}x{w} {kind:?} keep={keep} {exec:?}: rel L2 {e:e}"
+                );
             }
         }
     }

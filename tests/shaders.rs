@@ -1,7 +1,7 @@
 //! Every shader family validates with naga (with representative constants), and host structs
 //! shared with WGSL have the same layout as naga reflects.
 
-use phasemag::fft::gpu::{bluestein_source, pass_source, wg_source};
+use phasemag::fft::gpu::{bluestein_source, pass_source, pass_source_io, wg_source, PassIo};
 use phasemag::fft::plan::{factorize, Stockham};
 use phasemag::fft::{Direction, FftLayout};
 use phasemag::shaders::validate;
@@ -14,6 +14,14 @@ fn fft_shaders_validate() {
             for jfast in [true, false] {
                 let src = pass_source(radix * 4, radix, 4, dir, jfast);
                 validate(&format!("fft_pass r={radix}"), &src).unwrap_or_else(|e| panic!("{e}"));
+            }
+            // Band I/O fused into the first (load, rows) and last (accumulate, columns) pass.
+            for (io, jfast) in [(PassIo::BandLoad, true), (PassIo::BandAccumulate, false)] {
+                for ns in [1usize, 4] {
+                    let src = pass_source_io(radix * 4, radix, ns, dir, jfast, io);
+                    validate(&format!("fft_pass r={radix} {io:?}"), &src)
+                        .unwrap_or_else(|e| panic!("{e}"));
+                }
             }
         }
         for n in [2usize, 12, 360, 1024] {

@@ -230,6 +230,24 @@ impl Execution {
     }
 }
 
+/// The pyramid buffers a fused band transform reads or writes besides its own data.
+#[derive(Clone, Copy, Debug)]
+pub struct BandBuffers<'a> {
+    /// The full-frame spectrum (load) or collapse accumulator (accumulate), complex.
+    pub full: &'a GpuBuffer,
+    /// The group's filters, `count × height × width` real gains in FFT order.
+    pub filters: &'a GpuBuffer,
+    /// The group's `BandParams` uniform (`shaders/common/band_index.wgsl`).
+    pub params: &'a GpuBuffer,
+}
+
+#[derive(Clone, Copy)]
+enum Fuse<'a> {
+    None,
+    Load(BandBuffers<'a>),
+    Accumulate(BandBuffers<'a>),
+}
+
 /// Plans, compiles and binds FFTs; caches plans, kernels and scratch buffers.
 pub struct FftEngine {
     planner: Planner,
@@ -247,18 +265,53 @@ impl std::fmt::Debug for FftEngine {
     }
 }
 
+/// What the first or last pass of a transform reads or writes besides the plain ping-pong.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PassIo {
+    /// Read `src`, write `dst`.
+    Plain,
+    /// Read `src` as the full-frame spectrum and load `spectrum · filter` for every band
+    /// element (the pyramid build's crop and filter multiply).
+    BandLoad,
+    /// Add `2 · filter · output` of all the level's bands into `dst` as the full-frame
+    /// accumulator (the pyramid collapse); the pass runs over one band's transforms and loops
+    /// over the bands.
+    BandAccumulate,
+}
+
 /// The WGSL source of one Stockham pass kernel (any radix the generator supports, see
 /// [`codegen::supported`]).
 pub fn pass_source(n: usize, radix: usize, ns: usize, dir: Direction, jfast: bool) -> String {
+    pass_source_io(n, radix, ns, dir, jfast, PassIo::Plain)
+}
+
+/// [`pass_source`] with band I/O fused into the loads or stores.
+pub fn pass_source_io(
+    n: usize,
+    radix: usize,
+    ns: usize,
+    dir: Direction,
+    jfast: bool,
+    io: PassIo,
+) -> String {
+    let ind = if io == PassIo::BandAccumulate {
+        "        "
+    } else {
+        "    "
+    };
     let mut body = String::new();
     let mut xs = Vec::with_capacity(radix);
     for r in 0..radix {
-        body.push_str(&format!(
-            "    let x{r} = src[base + (j + {r}u * NB) * lay.es];\n"
-        ));
+        let e = format!("base + (j + {r}u * NB) * lay.es");
+        let load = if io == PassIo::BandLoad {
+            format!("band_load({e})")
+        } else {
+            format!("src[{e}]")
+        };
+        body.push_str(&format!("{ind}let x{r} = {load};\n"));
         if ns > 1 && r > 0 {
             body.push_str(&format!(
-                "    let w{r} = tw[tb + {}u];\n    let xt{r} = cmul(x{r}, vec2<f32>(w{r}.x, DIR * w{r}.y));\n",
+                "{ind}let w{r} = tw[tb + {}u];\n{ind}let xt{r} = cmul(x{r}, vec2<f32>(w{r}.x, DIR * w{r}.y));\n",
                 r - 1
             ));
             xs.push(format!("xt{r}"));
@@ -267,13 +320,63 @@ pub fn pass_source(n: usize, radix: usize, ns: usize, dir: Direction, jfast: boo
         }
     }
     let (code, out) = codegen::dft_code(&xs, dir);
-    body.push_str(&code);
-    for (r, y) in out.iter().enumerate() {
-        body.push_str(&format!(
-            "    dst[base + (o + {r}u * NS) * lay.es] = {y} * lay.scale;\n"
-        ));
+    if io == PassIo::BandAccumulate {
+        for line in code.lines() {
+            body.push_str("    ");
+            body.push_str(line);
+            body.push('\n');
+        }
+    } else {
+        body.push_str(&code);
     }
-    let kernel = shaders::FFT_PASS.replace("    //@BUTTERFLY\n", &body);
+    let mut kernel = if io == PassIo::BandAccumulate {
+        // One invocation per butterfly of one band's transform; the K bands of the level are
+        // `lay.bg` transforms apart; their outputs are summed with the filter weights in
+        // registers and added to the spectrum once.
+        let mut pre = String::new();
+        let mut post = String::new();
+        for r in 0..radix {
+            pre.push_str(&format!("    var s{r} = vec2<f32>(0.0, 0.0);\n"));
+        }
+        for (r, y) in out.iter().enumerate() {
+            body.push_str(&format!(
+                "        let e{r} = base + (o + {r}u * NS) * lay.es;\n        s{r} += (2.0 * filt[e{r}]) * {y};\n"
+            ));
+            post.push_str(&format!(
+                "    band_accumulate(base0 + (o + {r}u * NS) * lay.es, s{r} * lay.scale);\n"
+            ));
+        }
+        let main = format!(
+            "{pre}    for (var band = 0u; band < bp.k; band++) {{\n        let base = fft_base(lay, q + band * lay.bg);\n{body}    }}\n    let base0 = fft_base(lay, q);\n{post}"
+        );
+        shaders::FFT_PASS
+            .replace("    //@BUTTERFLY\n", &main)
+            .replace("lay.batch", "PASS_BATCH")
+    } else {
+        for (r, y) in out.iter().enumerate() {
+            body.push_str(&format!(
+                "    dst[base + (o + {r}u * NS) * lay.es] = {y} * lay.scale;\n"
+            ));
+        }
+        shaders::FFT_PASS
+            .replace("    //@BUTTERFLY\n", &body)
+            .replace("lay.batch", "PASS_BATCH")
+    };
+    // Transforms the dispatch covers: all of them, or one band's worth when accumulating.
+    let batch = if io == PassIo::BandAccumulate {
+        "lay.bg"
+    } else {
+        "lay.batch"
+    };
+    kernel = kernel.replace("PASS_BATCH", batch);
+    let mut parts = vec![shaders::COMPLEX, shaders::FFT_PARAMS];
+    if io != PassIo::Plain {
+        parts.push(shaders::BAND_INDEX);
+    }
+    parts.push(&kernel);
+    if io != PassIo::Plain {
+        parts.push(shaders::FFT_BAND_IO);
+    }
     shaders::compose(
         &[
             Const::U32("N", n as u32),
@@ -283,7 +386,7 @@ pub fn pass_source(n: usize, radix: usize, ns: usize, dir: Direction, jfast: boo
             Const::U32("WG_X", WG_X),
             Const::Bool("JFAST", jfast),
         ],
-        &[shaders::COMPLEX, shaders::FFT_PARAMS, &kernel],
+        &parts,
     )
 }
 
@@ -549,14 +652,44 @@ impl FftEngine {
             });
             return Ok(());
         }
-        // Global passes, ping-pong with a scratch of the data's size; an odd count gets a
-        // radix-1 copy pass so the result lands back in `data`.
+        self.global_passes(
+            gpu,
+            data,
+            layout,
+            plan,
+            dir,
+            scale,
+            scratch_slot,
+            Fuse::None,
+            steps,
+        )
+    }
+
+    /// Global Stockham passes (radices regrouped into as few passes as possible), ping-pong
+    /// with a scratch of the data's size. Unfused, an odd count gets a radix-1 copy pass so the
+    /// result lands back in `data`; with band I/O the first pass reads the spectrum (load) or
+    /// the last writes the accumulator, and the chain is arranged to need no copy.
+    #[allow(clippy::too_many_arguments)]
+    fn global_passes(
+        &self,
+        gpu: &Gpu,
+        data: &GpuBuffer,
+        layout: Strided,
+        plan: &Stockham,
+        dir: Direction,
+        scale: f32,
+        scratch_slot: u32,
+        fuse: Fuse<'_>,
+        steps: &mut Vec<Step>,
+    ) -> Result<()> {
+        let n = layout.n;
+        let strided = layout.es != 1;
         let scratch = self.scratch(gpu, data.size(), scratch_slot)?;
         let regrouped = codegen::pass_radices(n, PASS_MAX_RADIX).map(|r| Stockham::new(&r));
         let plan = regrouped.as_ref().unwrap_or(plan);
         let tw = gpu.buffer_from("fft twiddles", &plan.twiddles)?;
         let mut passes = plan.passes.clone();
-        if passes.len() % 2 == 1 {
+        if matches!(fuse, Fuse::None) && passes.len() % 2 == 1 {
             passes.push(super::plan::Pass {
                 radix: 1,
                 ns: n,
@@ -564,40 +697,185 @@ impl FftEngine {
             });
         }
         let npass = passes.len();
+        let mut input: &GpuBuffer = match fuse {
+            Fuse::Load(b) => b.full,
+            _ => data,
+        };
         for (i, p) in passes.iter().enumerate() {
+            let last = i + 1 == npass;
+            let (io, output): (PassIo, &GpuBuffer) = match fuse {
+                Fuse::None => (PassIo::Plain, if i % 2 == 0 { &scratch } else { data }),
+                Fuse::Load(_) => (
+                    if i == 0 {
+                        PassIo::BandLoad
+                    } else {
+                        PassIo::Plain
+                    },
+                    if (npass - 1 - i) % 2 == 0 {
+                        data
+                    } else {
+                        &scratch
+                    },
+                ),
+                Fuse::Accumulate(b) => {
+                    if last {
+                        (PassIo::BandAccumulate, b.full)
+                    } else {
+                        (PassIo::Plain, if i % 2 == 0 { &scratch } else { data })
+                    }
+                }
+            };
             let jfast = !strided;
+            let mut acc = vec![
+                Access::Read,
+                Access::ReadWrite,
+                Access::Read,
+                Access::Uniform,
+            ];
+            if io != PassIo::Plain {
+                acc.extend([Access::Read, Access::Uniform]);
+            }
             let k = self.kernel(
                 gpu,
-                &format!("fft pass n={n} r={}", p.radix),
-                pass_source(n, p.radix, p.ns, dir, jfast),
-                &[
-                    Access::Read,
-                    Access::ReadWrite,
-                    Access::Read,
-                    Access::Uniform,
-                ],
+                &format!("fft pass n={n} r={} {io:?}", p.radix),
+                pass_source_io(n, p.radix, p.ns, dir, jfast, io),
+                &acc,
             )?;
-            let threads = (layout.batch * (n / p.radix)) as u64;
+            let transforms = if io == PassIo::BandAccumulate {
+                layout.bg
+            } else {
+                layout.batch
+            };
+            let threads = (transforms * (n / p.radix)) as u64;
             let (groups, gx) = gpu.grid(threads.div_ceil(WG_X as u64))?;
             let mut l = layout.layout();
             l.grid_x = gx;
             l.tw_off = p.tw_offset as u32;
-            l.scale = if i + 1 == npass { scale } else { 1.0 };
+            l.scale = if last { scale } else { 1.0 };
             let ub = gpu.buffer_from("fft layout", &[l])?;
-            let (src, dst) = if i % 2 == 0 {
-                (data, &scratch)
-            } else {
-                (&scratch, data)
+            let bindings = match (io, fuse) {
+                (PassIo::Plain, _) | (_, Fuse::None) => gpu.bind(
+                    &k,
+                    [input.into(), output.into(), (&tw).into(), (&ub).into()],
+                )?,
+                (_, Fuse::Load(b) | Fuse::Accumulate(b)) => gpu.bind(
+                    &k,
+                    [
+                        input.into(),
+                        output.into(),
+                        (&tw).into(),
+                        (&ub).into(),
+                        b.filters.into(),
+                        b.params.into(),
+                    ],
+                )?,
             };
-            let bindings = gpu.bind(&k, [src.into(), dst.into(), (&tw).into(), (&ub).into()])?;
             steps.push(Step {
                 kernel: k,
                 bindings,
                 groups,
                 _owned: vec![ub, tw.clone(), scratch.clone()],
             });
+            input = output;
         }
         Ok(())
+    }
+
+    /// True when a transform of `layout` runs as global passes with no Bluestein step, so band
+    /// I/O can be fused into its first or last pass.
+    fn fusable(&self, gpu: &Gpu, layout: &Strided) -> bool {
+        let strided = layout.es != 1;
+        let exec = if strided { self.columns } else { self.rows };
+        let fits = 2 * layout.n * 8 <= gpu.workgroup_storage() as usize;
+        layout.n > 1
+            && layout.batch > 0
+            && !(fits && exec == Execution::Workgroup)
+            && codegen::pass_radices(layout.n, PASS_MAX_RADIX).is_some()
+    }
+
+    /// The pyramid build of one band group fused into its inverse 2-D transform: the first
+    /// row pass loads `spectrum · filter` (layout of `band.params`) instead of reading `data`;
+    /// the bands land in `data`. `None` where the transform is not made of global passes (a
+    /// workgroup-memory transform on a GPU, or a Bluestein length): then crop and multiply run
+    /// as their own dispatch.
+    pub fn bind_2d_band_load(
+        &self,
+        gpu: &Gpu,
+        data: &GpuBuffer,
+        grid: Images,
+        band: BandBuffers<'_>,
+    ) -> Result<Option<BoundFft>> {
+        self.bind_2d_fused(gpu, data, grid, Direction::Inverse, Fuse::Load(band))
+    }
+
+    /// The pyramid collapse of one band group fused into its forward 2-D transform: the last
+    /// column pass adds `2 · filter · band` of all `grid.count` bands into `band.full`; `data`
+    /// is left with intermediate values. `None` as for [`FftEngine::bind_2d_band_load`].
+    pub fn bind_2d_band_accumulate(
+        &self,
+        gpu: &Gpu,
+        data: &GpuBuffer,
+        grid: Images,
+        band: BandBuffers<'_>,
+    ) -> Result<Option<BoundFft>> {
+        self.bind_2d_fused(gpu, data, grid, Direction::Forward, Fuse::Accumulate(band))
+    }
+
+    fn bind_2d_fused(
+        &self,
+        gpu: &Gpu,
+        data: &GpuBuffer,
+        grid: Images,
+        dir: Direction,
+        fuse: Fuse<'_>,
+    ) -> Result<Option<BoundFft>> {
+        let rows = Strided::rows(grid.width, grid.height * grid.count, grid.offset);
+        let cols = Strided::columns(grid.height, grid.width, grid.count, grid.offset);
+        if !self.fusable(gpu, &rows) || !self.fusable(gpu, &cols) {
+            return Ok(None);
+        }
+        if rows.extent() as u64 * 8 > data.size() {
+            return Err(Error::gpu("fused band FFT layout exceeds its buffer"));
+        }
+        let scale = |n: usize| match dir {
+            Direction::Forward => 1.0,
+            Direction::Inverse => 1.0 / n as f32,
+        };
+        let mut steps = Vec::new();
+        let plan_r = self.planner.plan(rows.n, dir);
+        let plan_c = self.planner.plan(cols.n, dir);
+        let (Recipe::Stockham(sr), Recipe::Stockham(sc)) = (&plan_r.recipe, &plan_c.recipe) else {
+            return Ok(None);
+        };
+        let (fr, fc) = match fuse {
+            Fuse::Load(_) => (fuse, Fuse::None),
+            _ => (Fuse::None, fuse),
+        };
+        let mut push = |layout: Strided, plan: &Stockham, f: Fuse<'_>| match f {
+            Fuse::None => {
+                self.stockham_steps(gpu, data, layout, plan, dir, scale(layout.n), 0, &mut steps)
+            }
+            _ => self.global_passes(
+                gpu,
+                data,
+                layout,
+                plan,
+                dir,
+                scale(layout.n),
+                0,
+                f,
+                &mut steps,
+            ),
+        };
+        push(rows, sr, fr)?;
+        push(cols, sc, fc)?;
+        Ok(Some(BoundFft {
+            steps,
+            label: format!(
+                "fused band fft {}x{}x{}",
+                grid.height, grid.width, grid.count
+            ),
+        }))
     }
 
     /// Bind a 2-D transform of the images described by `grid`: rows, then columns.

@@ -14,14 +14,14 @@ use bytemuck::{Pod, Zeroable};
 use super::filters::FilterBank;
 use super::pad::PadPlan;
 use crate::error::Result;
-use crate::fft::{BoundFft, Direction, FftEngine, Images};
+use crate::fft::{BandBuffers, BoundFft, Direction, FftEngine, Images};
 use crate::gpu::{Access, Batch, Bindings, Gpu, GpuBuffer, Kernel};
 use crate::shaders::{self, Const};
 
 /// Invocations per workgroup of the element-wise pyramid kernels.
 pub const WG_X: u32 = 64;
 
-/// Host twin of WGSL `BandParams` (`shaders/band.wgsl`).
+/// Host twin of WGSL `BandParams` (`shaders/common/band_index.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct BandParams {
@@ -111,10 +111,11 @@ struct Level {
     shape: LevelShape,
     coef: GpuBuffer,
     out: GpuBuffer,
-    extract: Bindings,
-    accumulate: Bindings,
-    extract_groups: [u32; 3],
-    accumulate_groups: [u32; 3],
+    /// Crop-and-multiply dispatch before the band inverse FFT (`None`: fused into its first
+    /// pass).
+    extract: Option<(Bindings, [u32; 3])>,
+    /// Accumulate dispatch after the band forward FFT (`None`: fused into its last pass).
+    accumulate: Option<(Bindings, [u32; 3])>,
     band_inverse: BoundFft,
     band_forward: BoundFft,
     _keep: Vec<GpuBuffer>,
@@ -316,7 +317,7 @@ impl GpuPyramid {
                 gpu,
                 label,
                 &[Const::U32("MODE", mode), Const::U32("WG_X", WG_X)],
-                shaders::BAND,
+                &format!("{}\n{}", shaders::BAND_INDEX, shaders::BAND),
                 &band_acc,
             )
         };
@@ -349,35 +350,69 @@ impl GpuPyramid {
             };
             let pe = gpu.buffer_from("band params", &[params(gx_e)])?;
             let pa = gpu.buffer_from("band params", &[params(gx_a)])?;
-            let extract = gpu.bind(
-                &k_band_build,
-                [
-                    (&spectrum).into(),
-                    (&filt).into(),
-                    (&coef).into(),
-                    (&pe).into(),
-                ],
-            )?;
-            let accumulate = gpu.bind(
-                &k_band_collapse,
-                [(&acc).into(), (&filt).into(), (&out).into(), (&pa).into()],
-            )?;
             let imgs = Images {
                 offset: 0,
                 height: hb,
                 width: wb,
                 count: k,
             };
-            let band_inverse = fft.bind_2d(gpu, &coef, imgs, Direction::Inverse)?;
-            let band_forward = fft.bind_2d(gpu, &out, imgs, Direction::Forward)?;
+            let fused_in = fft.bind_2d_band_load(
+                gpu,
+                &coef,
+                imgs,
+                BandBuffers {
+                    full: &spectrum,
+                    filters: &filt,
+                    params: &pe,
+                },
+            )?;
+            let fused_out = fft.bind_2d_band_accumulate(
+                gpu,
+                &out,
+                imgs,
+                BandBuffers {
+                    full: &acc,
+                    filters: &filt,
+                    params: &pa,
+                },
+            )?;
+            let (band_inverse, extract) = match fused_in {
+                Some(f) => (f, None),
+                None => {
+                    let b = gpu.bind(
+                        &k_band_build,
+                        [
+                            (&spectrum).into(),
+                            (&filt).into(),
+                            (&coef).into(),
+                            (&pe).into(),
+                        ],
+                    )?;
+                    (
+                        fft.bind_2d(gpu, &coef, imgs, Direction::Inverse)?,
+                        Some((b, extract_groups)),
+                    )
+                }
+            };
+            let (band_forward, accumulate) = match fused_out {
+                Some(f) => (f, None),
+                None => {
+                    let b = gpu.bind(
+                        &k_band_collapse,
+                        [(&acc).into(), (&filt).into(), (&out).into(), (&pa).into()],
+                    )?;
+                    (
+                        fft.bind_2d(gpu, &out, imgs, Direction::Forward)?,
+                        Some((b, accumulate_groups)),
+                    )
+                }
+            };
             levels.push(Level {
                 shape: shape.clone(),
                 coef,
                 out,
                 extract,
                 accumulate,
-                extract_groups,
-                accumulate_groups,
                 band_inverse,
                 band_forward,
                 _keep: vec![filt, pe, pa],
@@ -471,7 +506,9 @@ impl GpuPyramid {
         self.forward.encode(batch);
         batch.stage("pyramid: bands");
         for l in &self.levels {
-            batch.dispatch(&self.k_band_build, &l.extract, l.extract_groups);
+            if let Some((b, g)) = &l.extract {
+                batch.dispatch(&self.k_band_build, b, *g);
+            }
             l.band_inverse.encode(batch);
         }
     }
@@ -502,7 +539,9 @@ impl GpuPyramid {
                 continue;
             }
             l.band_forward.encode(batch);
-            batch.dispatch(&self.k_band_collapse, &l.accumulate, l.accumulate_groups);
+            if let Some((b, g)) = &l.accumulate {
+                batch.dispatch(&self.k_band_collapse, b, *g);
+            }
         }
         batch.stage("collapse: frame FFT");
         self.inverse.encode(batch);
