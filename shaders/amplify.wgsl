@@ -1,5 +1,5 @@
-// Amplification of the band-passed phase: c_out = c * exp(i alpha dphi); with ATTENUATE,
-// c_out = |c| * (c_ref / |c_ref|) * exp(i alpha dphi) (other motion removed).
+// Amplification of the band-passed phase as its own dispatch (common/amplify_fn.wgsl), where it
+// cannot ride in the collapse's first FFT pass (fft_amplify_io.wgsl).
 // Host-supplied constants: ATTENUATE, WG_X.
 
 struct AmpParams {
@@ -21,14 +21,5 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (i >= ap.n) {
         return;
     }
-    let th = ap.alpha * dphi[i];
-    let rot = vec2<f32>(cos(th), sin(th));
-    var base = coef[i];
-    if (ATTENUATE) {
-        let mag = length(base);
-        let r = refc[i];
-        let rl = length(r);
-        base = select(vec2<f32>(mag, 0.0), r * (mag / rl), rl > 0.0);
-    }
-    outc[i] = cmul(base, rot);
+    outc[i] = amplified(coef[i], refc[i], dphi[i], ap.alpha);
 }

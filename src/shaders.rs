@@ -31,6 +31,10 @@ pub const STATE_F32: &str = include_str!("../shaders/common/state_f32.wgsl");
 pub const STATE_F16: &str = include_str!("../shaders/common/state_f16.wgsl");
 /// Amplification of the band-passed phase.
 pub const AMPLIFY: &str = include_str!("../shaders/amplify.wgsl");
+/// `amplified(c, r, dphi, alpha)`, shared by [`AMPLIFY`] and [`FFT_AMPLIFY_IO`].
+pub const AMPLIFY_FN: &str = include_str!("../shaders/common/amplify_fn.wgsl");
+/// Amplification hook of the collapse's first fused FFT pass.
+pub const FFT_AMPLIFY_IO: &str = include_str!("../shaders/fft_amplify_io.wgsl");
 /// Amplitude-weighted Gaussian blur of the filtered phase.
 pub const BLUR: &str = include_str!("../shaders/blur.wgsl");
 /// Phase-based displacement sums over a region of interest.

@@ -110,10 +110,13 @@ fn gpu_clip(
         .collect()
 }
 
+/// Both FFT executions: fused band I/O and amplification in the FFT passes (global passes) and
+/// separate dispatches (workgroup-memory transforms, as on GPUs).
 #[test]
 fn whole_method_matches_cpu_reference() {
     let Some(g) = gpu() else { return };
-    let fft = FftEngine::new(g);
+    let engines =
+        [Execution::Passes, Execution::Workgroup].map(|e| (e, FftEngine::with_execution(e, e)));
     let (h, w, t_len, fs) = (96, 160, 64, 64.0);
     let frames = moving_clip(h, w, t_len, fs, 5.0, 0.3);
     let cases: Vec<(&str, Pyramid, CpuTemporal, f64, bool, usize)> = vec![
@@ -167,14 +170,16 @@ fn whole_method_matches_cpu_reference() {
         p.sigma = sigma;
         p.attenuate = attenuate;
         p.reference = reference;
-        let got = gpu_clip(g, &fft, &frames, h, w, &p);
-        let worst = got
-            .iter()
-            .zip(&expect)
-            .map(|(a, b)| psnr(a, b))
-            .fold(f64::INFINITY, f64::min);
-        eprintln!("{name}: worst-frame PSNR vs CPU f64 {worst:.1} dB");
-        assert!(worst >= 50.0, "{name}: PSNR {worst:.1} dB");
+        for (exec, fft) in &engines {
+            let got = gpu_clip(g, fft, &frames, h, w, &p);
+            let worst = got
+                .iter()
+                .zip(&expect)
+                .map(|(a, b)| psnr(a, b))
+                .fold(f64::INFINITY, f64::min);
+            eprintln!("{name} {exec:?}: worst-frame PSNR vs CPU f64 {worst:.1} dB");
+            assert!(worst >= 50.0, "{name} {exec:?}: PSNR {worst:.1} dB");
+        }
     }
 }
 

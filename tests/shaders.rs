@@ -16,7 +16,12 @@ fn fft_shaders_validate() {
                 validate(&format!("fft_pass r={radix}"), &src).unwrap_or_else(|e| panic!("{e}"));
             }
             // Band I/O fused into the first (load, rows) and last (accumulate, columns) pass.
-            for (io, jfast) in [(PassIo::BandLoad, true), (PassIo::BandAccumulate, false)] {
+            for (io, jfast) in [
+                (PassIo::BandLoad, true),
+                (PassIo::BandAccumulate, false),
+                (PassIo::AmplifyLoad { attenuate: false }, true),
+                (PassIo::AmplifyLoad { attenuate: true }, true),
+            ] {
                 for ns in [1usize, 4] {
                     let src = pass_source_io(radix * 4, radix, ns, dir, jfast, io);
                     validate(&format!("fft_pass r={radix} {io:?}"), &src)

@@ -241,11 +241,27 @@ pub struct BandBuffers<'a> {
     pub params: &'a GpuBuffer,
 }
 
+/// The buffers an amplifying first pass reads (the magnifier's, for one band group and α).
+#[derive(Clone, Copy, Debug)]
+pub struct AmpBuffers<'a> {
+    /// Band coefficients of the current frame, complex.
+    pub coef: &'a GpuBuffer,
+    /// Band-passed phase, f32 per coefficient.
+    pub dphi: &'a GpuBuffer,
+    /// Reference frame's coefficients (read with `attenuate`).
+    pub refc: &'a GpuBuffer,
+    /// `AmpParams` uniform (α).
+    pub params: &'a GpuBuffer,
+    /// Attenuate other motion.
+    pub attenuate: bool,
+}
+
 #[derive(Clone, Copy)]
 enum Fuse<'a> {
     None,
     Load(BandBuffers<'a>),
     Accumulate(BandBuffers<'a>),
+    Amplify(AmpBuffers<'a>),
 }
 
 /// Plans, compiles and binds FFTs; caches plans, kernels and scratch buffers.
@@ -277,6 +293,12 @@ pub enum PassIo {
     /// accumulator (the pyramid collapse); the pass runs over one band's transforms and loops
     /// over the bands.
     BandAccumulate,
+    /// Read `src` as band coefficients and load them amplified, `c·exp(iα·Δφ)` (with
+    /// `attenuate`, the reference phase instead of c's own; `shaders/common/amplify_fn.wgsl`).
+    AmplifyLoad {
+        /// Attenuate other motion.
+        attenuate: bool,
+    },
 }
 
 /// The WGSL source of one Stockham pass kernel (any radix the generator supports, see
@@ -303,10 +325,10 @@ pub fn pass_source_io(
     let mut xs = Vec::with_capacity(radix);
     for r in 0..radix {
         let e = format!("base + (j + {r}u * NB) * lay.es");
-        let load = if io == PassIo::BandLoad {
-            format!("band_load({e})")
-        } else {
-            format!("src[{e}]")
+        let load = match io {
+            PassIo::BandLoad => format!("band_load({e})"),
+            PassIo::AmplifyLoad { .. } => format!("amplify_load({e})"),
+            _ => format!("src[{e}]"),
         };
         body.push_str(&format!("{ind}let x{r} = {load};\n"));
         if ns > 1 && r > 0 {
@@ -370,24 +392,25 @@ pub fn pass_source_io(
     };
     kernel = kernel.replace("PASS_BATCH", batch);
     let mut parts = vec![shaders::COMPLEX, shaders::FFT_PARAMS];
-    if io != PassIo::Plain {
-        parts.push(shaders::BAND_INDEX);
+    let mut consts = vec![
+        Const::U32("N", n as u32),
+        Const::U32("RADIX", radix as u32),
+        Const::U32("NS", ns as u32),
+        Const::F32("DIR", dir.sign()),
+        Const::U32("WG_X", WG_X),
+        Const::Bool("JFAST", jfast),
+    ];
+    match io {
+        PassIo::Plain => parts.push(&kernel),
+        PassIo::BandLoad | PassIo::BandAccumulate => {
+            parts.extend([shaders::BAND_INDEX, &kernel, shaders::FFT_BAND_IO]);
+        }
+        PassIo::AmplifyLoad { attenuate } => {
+            consts.push(Const::Bool("ATTENUATE", attenuate));
+            parts.extend([shaders::AMPLIFY_FN, &kernel, shaders::FFT_AMPLIFY_IO]);
+        }
     }
-    parts.push(&kernel);
-    if io != PassIo::Plain {
-        parts.push(shaders::FFT_BAND_IO);
-    }
-    shaders::compose(
-        &[
-            Const::U32("N", n as u32),
-            Const::U32("RADIX", radix as u32),
-            Const::U32("NS", ns as u32),
-            Const::F32("DIR", dir.sign()),
-            Const::U32("WG_X", WG_X),
-            Const::Bool("JFAST", jfast),
-        ],
-        &parts,
-    )
+    shaders::compose(&consts, &parts)
 }
 
 /// The WGSL source of a whole-transform workgroup kernel.
@@ -699,17 +722,20 @@ impl FftEngine {
         let npass = passes.len();
         let mut input: &GpuBuffer = match fuse {
             Fuse::Load(b) => b.full,
+            Fuse::Amplify(a) => a.coef,
             _ => data,
         };
         for (i, p) in passes.iter().enumerate() {
             let last = i + 1 == npass;
             let (io, output): (PassIo, &GpuBuffer) = match fuse {
                 Fuse::None => (PassIo::Plain, if i % 2 == 0 { &scratch } else { data }),
-                Fuse::Load(_) => (
-                    if i == 0 {
-                        PassIo::BandLoad
-                    } else {
-                        PassIo::Plain
+                Fuse::Load(_) | Fuse::Amplify(_) => (
+                    match (i, fuse) {
+                        (0, Fuse::Load(_)) => PassIo::BandLoad,
+                        (0, Fuse::Amplify(a)) => PassIo::AmplifyLoad {
+                            attenuate: a.attenuate,
+                        },
+                        _ => PassIo::Plain,
                     },
                     if (npass - 1 - i) % 2 == 0 {
                         data
@@ -732,8 +758,12 @@ impl FftEngine {
                 Access::Read,
                 Access::Uniform,
             ];
-            if io != PassIo::Plain {
-                acc.extend([Access::Read, Access::Uniform]);
+            match io {
+                PassIo::Plain => {}
+                PassIo::AmplifyLoad { .. } => {
+                    acc.extend([Access::Read, Access::Read, Access::Uniform])
+                }
+                _ => acc.extend([Access::Read, Access::Uniform]),
             }
             let k = self.kernel(
                 gpu,
@@ -757,6 +787,18 @@ impl FftEngine {
                 (PassIo::Plain, _) | (_, Fuse::None) => gpu.bind(
                     &k,
                     [input.into(), output.into(), (&tw).into(), (&ub).into()],
+                )?,
+                (_, Fuse::Amplify(a)) => gpu.bind(
+                    &k,
+                    [
+                        input.into(),
+                        output.into(),
+                        (&tw).into(),
+                        (&ub).into(),
+                        a.dphi.into(),
+                        a.refc.into(),
+                        a.params.into(),
+                    ],
                 )?,
                 (_, Fuse::Load(b) | Fuse::Accumulate(b)) => gpu.bind(
                     &k,
@@ -805,7 +847,14 @@ impl FftEngine {
         grid: Images,
         band: BandBuffers<'_>,
     ) -> Result<Option<BoundFft>> {
-        self.bind_2d_fused(gpu, data, grid, Direction::Inverse, Fuse::Load(band))
+        self.bind_2d_fused(
+            gpu,
+            data,
+            grid,
+            Direction::Inverse,
+            Fuse::Load(band),
+            Fuse::None,
+        )
     }
 
     /// The pyramid collapse of one band group fused into its forward 2-D transform: the last
@@ -818,7 +867,36 @@ impl FftEngine {
         grid: Images,
         band: BandBuffers<'_>,
     ) -> Result<Option<BoundFft>> {
-        self.bind_2d_fused(gpu, data, grid, Direction::Forward, Fuse::Accumulate(band))
+        self.bind_2d_fused(
+            gpu,
+            data,
+            grid,
+            Direction::Forward,
+            Fuse::None,
+            Fuse::Accumulate(band),
+        )
+    }
+
+    /// The amplification and collapse of one band group and one α fused into its forward 2-D
+    /// transform: the first row pass loads the amplified coefficients of `amp` (so no
+    /// amplified copy is written), the last column pass accumulates as in
+    /// [`FftEngine::bind_2d_band_accumulate`]. `data` (band-sized) holds intermediate values.
+    pub fn bind_2d_band_amplify_accumulate(
+        &self,
+        gpu: &Gpu,
+        data: &GpuBuffer,
+        grid: Images,
+        amp: AmpBuffers<'_>,
+        band: BandBuffers<'_>,
+    ) -> Result<Option<BoundFft>> {
+        self.bind_2d_fused(
+            gpu,
+            data,
+            grid,
+            Direction::Forward,
+            Fuse::Amplify(amp),
+            Fuse::Accumulate(band),
+        )
     }
 
     fn bind_2d_fused(
@@ -827,7 +905,8 @@ impl FftEngine {
         data: &GpuBuffer,
         grid: Images,
         dir: Direction,
-        fuse: Fuse<'_>,
+        fr: Fuse<'_>,
+        fc: Fuse<'_>,
     ) -> Result<Option<BoundFft>> {
         let rows = Strided::rows(grid.width, grid.height * grid.count, grid.offset);
         let cols = Strided::columns(grid.height, grid.width, grid.count, grid.offset);
@@ -846,10 +925,6 @@ impl FftEngine {
         let plan_c = self.planner.plan(cols.n, dir);
         let (Recipe::Stockham(sr), Recipe::Stockham(sc)) = (&plan_r.recipe, &plan_c.recipe) else {
             return Ok(None);
-        };
-        let (fr, fc) = match fuse {
-            Fuse::Load(_) => (fuse, Fuse::None),
-            _ => (Fuse::None, fuse),
         };
         let mut push = |layout: Strided, plan: &Stockham, f: Fuse<'_>| match f {
             Fuse::None => {

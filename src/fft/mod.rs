@@ -8,5 +8,7 @@ pub mod codegen;
 pub mod gpu;
 pub mod plan;
 
-pub use gpu::{BandBuffers, BoundFft, Execution, FftEngine, FftLayout, Images, Strided};
+pub use gpu::{
+    AmpBuffers, BandBuffers, BoundFft, Execution, FftEngine, FftLayout, Images, Strided,
+};
 pub use plan::{next_fast_len, Direction, Plan1d, Planner};

@@ -22,7 +22,7 @@ use bytemuck::{Pod, Zeroable};
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::fft::FftEngine;
+use crate::fft::{AmpBuffers, BoundFft, FftEngine};
 use crate::gpu::{Access, Batch, Bindings, Gpu, GpuBuffer, Kernel, StageTime};
 use crate::pyramid::filters::FilterBank;
 use crate::pyramid::gpu::{element_kernel, GpuPyramid, LevelShape, WG_X};
@@ -216,6 +216,9 @@ struct LevelState {
 
 /// The streaming magnifier for one frame size.
 pub struct Magnifier {
+    /// Per α, per band group: the collapse transform that loads the amplified coefficients
+    /// itself (`None`: amplify dispatch, then the group's usual collapse).
+    collapse_ffts: Vec<Vec<Option<BoundFft>>>,
     params: MagnifyParams,
     bank: FilterBank,
     pyr: GpuPyramid,
@@ -448,7 +451,7 @@ impl Magnifier {
                 Const::Bool("ATTENUATE", params.attenuate),
                 Const::U32("WG_X", WG_X),
             ],
-            shaders::AMPLIFY,
+            &format!("{}\n{}", shaders::AMPLIFY_FN, shaders::AMPLIFY),
             &[
                 Access::Read,
                 Access::Read,
@@ -491,6 +494,8 @@ impl Magnifier {
             2.0 / clip_len as f32
         };
         let mut levels = Vec::new();
+        // [group][α] while building; stored as [α][group].
+        let mut collapse_ffts: Vec<Vec<Option<BoundFft>>> = Vec::new();
         for (l, shape) in pyr.shapes().into_iter().enumerate() {
             let n = shape.coefficients();
             let refc = gpu.buffer("reference coefficients", (n * 8) as u64)?;
@@ -528,6 +533,7 @@ impl Magnifier {
             )?;
             let mut keep = vec![state, pp];
             let mut amp_binds = Vec::new();
+            let mut amp_ffts = Vec::new();
             for &alpha in &params.alphas {
                 let ap = gpu.buffer_from(
                     "amplify params",
@@ -547,6 +553,18 @@ impl Magnifier {
                         pyr.processed(l).into(),
                         (&ap).into(),
                     ],
+                )?);
+                amp_ffts.push(pyr.bind_amplified_collapse(
+                    gpu,
+                    fft,
+                    l,
+                    AmpBuffers {
+                        coef,
+                        dphi: &dphi,
+                        refc: &refc,
+                        params: &ap,
+                        attenuate: params.attenuate,
+                    },
                 )?);
                 keep.push(ap);
             }
@@ -581,6 +599,7 @@ impl Magnifier {
                 }
                 None => None,
             };
+            collapse_ffts.push(amp_ffts);
             levels.push(LevelState {
                 shape,
                 refc,
@@ -593,7 +612,15 @@ impl Magnifier {
                 _keep: keep,
             });
         }
+        let mut by_alpha: Vec<Vec<Option<BoundFft>>> =
+            (0..params.alphas.len()).map(|_| Vec::new()).collect();
+        for per_group in collapse_ffts {
+            for (a, f) in per_group.into_iter().enumerate() {
+                by_alpha[a].push(f);
+            }
+        }
         Ok(Magnifier {
+            collapse_ffts: by_alpha,
             params: params.clone(),
             bank,
             pyr,
@@ -748,11 +775,30 @@ impl Magnifier {
         }
     }
 
+    /// Amplify into the processed bands, for the groups whose collapse does not load the
+    /// amplified coefficients itself (see [`GpuPyramid::bind_amplified_collapse`]).
     fn encode_amplify<'a>(&'a self, b: &mut Batch<'a>, a: usize) {
         b.stage("amplify");
-        for (s, _) in self.levels.iter().zip(&self.active).filter(|(_, &a)| a) {
-            b.dispatch(&self.k_amp, &s.amp_binds[a], s.phase_groups);
+        for (g, (s, _)) in self
+            .levels
+            .iter()
+            .zip(&self.active)
+            .enumerate()
+            .filter(|(_, (_, &a))| a)
+        {
+            if self.collapse_ffts[a][g].is_none() {
+                b.dispatch(&self.k_amp, &s.amp_binds[a], s.phase_groups);
+            }
         }
+    }
+
+    fn encode_collapse<'a>(&'a self, b: &mut Batch<'a>, a: usize) {
+        self.pyr.encode_collapse_part(
+            b,
+            Some(&self.active),
+            self.with_residual,
+            Some(&self.collapse_ffts[a]),
+        );
     }
 
     /// Process frame `t` and return one magnified luma frame per α (same scale as the input).
@@ -799,8 +845,7 @@ impl Magnifier {
                 self.encode_phase(&mut b);
             }
             self.encode_amplify(&mut b, a);
-            self.pyr
-                .encode_collapse_part(&mut b, Some(&self.active), self.with_residual);
+            self.encode_collapse(&mut b, a);
             if timed {
                 times.extend(gpu.submit_timed(&b)?);
             } else {
@@ -847,8 +892,7 @@ impl Magnifier {
         self.encode_phase(&mut b);
         for (a, dl) in self.downloads[slot].iter().enumerate() {
             self.encode_amplify(&mut b, a);
-            self.pyr
-                .encode_collapse_part(&mut b, Some(&self.active), self.with_residual);
+            self.encode_collapse(&mut b, a);
             b.download(self.pyr.frame_out(), dl);
         }
         let sub = gpu.submit(&b);

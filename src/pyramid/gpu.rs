@@ -14,7 +14,7 @@ use bytemuck::{Pod, Zeroable};
 use super::filters::FilterBank;
 use super::pad::PadPlan;
 use crate::error::Result;
-use crate::fft::{BandBuffers, BoundFft, Direction, FftEngine, Images};
+use crate::fft::{AmpBuffers, BandBuffers, BoundFft, Direction, FftEngine, Images};
 use crate::gpu::{Access, Batch, Bindings, Gpu, GpuBuffer, Kernel};
 use crate::shaders::{self, Const};
 
@@ -118,6 +118,8 @@ struct Level {
     accumulate: Option<(Bindings, [u32; 3])>,
     band_inverse: BoundFft,
     band_forward: BoundFft,
+    filt: GpuBuffer,
+    accumulate_params: GpuBuffer,
     _keep: Vec<GpuBuffer>,
 }
 
@@ -415,7 +417,9 @@ impl GpuPyramid {
                 accumulate,
                 band_inverse,
                 band_forward,
-                _keep: vec![filt, pe, pa],
+                filt,
+                accumulate_params: pa,
+                _keep: vec![pe],
             });
         }
         Ok(GpuPyramid {
@@ -515,17 +519,55 @@ impl GpuPyramid {
 
     /// Record the collapse: processed bands + residual of the current spectrum → frame_out.
     pub fn encode_collapse<'a>(&'a self, batch: &mut Batch<'a>) {
-        self.encode_collapse_part(batch, None, true);
+        self.encode_collapse_part(batch, None, true, None);
+    }
+
+    /// The collapse's forward transform of band group `l` with the amplification fused into
+    /// its first pass (reading `amp` instead of the processed bands), where the group's
+    /// collapse runs as fused global passes; `None` otherwise (amplify into
+    /// [`GpuPyramid::processed`] and collapse as usual).
+    pub fn bind_amplified_collapse(
+        &self,
+        gpu: &Gpu,
+        fft: &FftEngine,
+        l: usize,
+        amp: AmpBuffers<'_>,
+    ) -> Result<Option<BoundFft>> {
+        let lv = &self.levels[l];
+        if lv.accumulate.is_some() {
+            return Ok(None);
+        }
+        let imgs = Images {
+            offset: 0,
+            height: lv.shape.height,
+            width: lv.shape.width,
+            count: lv.shape.count(),
+        };
+        fft.bind_2d_band_amplify_accumulate(
+            gpu,
+            &lv.out,
+            imgs,
+            amp,
+            BandBuffers {
+                full: &self.acc,
+                filters: &lv.filt,
+                params: &lv.accumulate_params,
+            },
+        )
     }
 
     /// Record a partial collapse: only the band groups marked in `active` (all when `None`),
     /// plus the residual when `with_residual`. Collapse is linear in the bands, so partial
     /// collapses of disjoint group sets sum to the whole one.
+    ///
+    /// `amplified[g]`, where given, replaces group g's forward transform of the processed bands
+    /// (a transform from [`GpuPyramid::bind_amplified_collapse`]).
     pub fn encode_collapse_part<'a>(
         &'a self,
         batch: &mut Batch<'a>,
         active: Option<&[bool]>,
         with_residual: bool,
+        amplified: Option<&'a [Option<BoundFft>]>,
     ) {
         batch.stage("collapse: bands");
         let k0 = if with_residual {
@@ -538,7 +580,10 @@ impl GpuPyramid {
             if active.is_some_and(|a| !a[g]) {
                 continue;
             }
-            l.band_forward.encode(batch);
+            match amplified.and_then(|a| a[g].as_ref()) {
+                Some(f) => f.encode(batch),
+                None => l.band_forward.encode(batch),
+            }
             if let Some((b, g)) = &l.accumulate {
                 batch.dispatch(&self.k_band_collapse, b, *g);
             }
