@@ -1,5 +1,6 @@
 // Band I/O fused into the first and last Stockham passes of the pyramid's band transforms
-// (layout: common/band_index.wgsl). With MODE_IO 1 the pass reads `src` as the full-frame
+// (layout: common/band_index.wgsl). Full-spectrum positions come from the pass's own row and
+// column indices, with no integer division per element. With MODE_IO 1 the pass reads `src` as the full-frame
 // spectrum and loads spectrum * filter for each band element (the crop and filter multiply of
 // the build); with MODE_IO 2 the pass adds 2 * filter * output of all K bands into `dst` as the
 // full-frame accumulator (the collapse), one read-modify-write per spectrum element.
@@ -7,11 +8,14 @@
 @group(0) @binding(4) var<storage, read> filt: array<f32>;
 @group(0) @binding(5) var<uniform> bp: BandParams;
 
-fn band_load(e: u32) -> vec2<f32> {
-    return src[band_full_index(bp, e)] * filt[e];
+// Element e of the band storage sits at full-spectrum row offset `row_off` (band_row · W) and
+// crop column j.
+fn band_load(e: u32, row_off: u32, j: u32) -> vec2<f32> {
+    return src[row_off + band_col(bp, j)] * filt[e];
 }
 
-fn band_accumulate(e: u32, v: vec2<f32>) {
-    let f = band_full_index(bp, e);
+// Crop row i of the column whose full-spectrum column is `col`.
+fn band_accumulate(i: u32, col: u32, v: vec2<f32>) {
+    let f = band_row(bp, i) * bp.full_w + col;
     dst[f] = dst[f] + v;
 }

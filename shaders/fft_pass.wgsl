@@ -1,7 +1,9 @@
 // One mixed-radix Stockham pass through global memory, all transforms of a batch at once.
 // Host-supplied constants: N, RADIX, NS (product of the radices already done), DIR, WG_X,
 // JFAST (true: neighbouring invocations take neighbouring butterflies of one transform, for
-// contiguous rows; false: neighbouring transforms, for columns). The host generates the
+// contiguous rows; false: neighbouring transforms, for columns), ONE_GROUP (all transforms in
+// one group of the layout, so no division finds a transform's start), FAST_DIV (the dispatch
+// covers < 2^24 invocations: split the flat index without an integer division). The host generates the
 // butterfly (src/fft/codegen.rs) in place of the BUTTERFLY marker: it loads x0..x{RADIX-1}
 // (`load(r)`), applies the pass twiddles (`twiddle(r, x)`), computes the small DFT in
 // straight-line code and stores every output with `store(r, y)`.
@@ -21,6 +23,10 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (JFAST) {
         j = flat % NB;
         q = flat / NB;
+    } else if (FAST_DIV) {
+        let d = divmod_small(flat, lay.batch, lay.inv_batch);
+        j = d.x;
+        q = d.y;
     } else {
         q = flat % lay.batch;
         j = flat / lay.batch;
@@ -28,7 +34,15 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     if (q >= lay.batch || j >= NB) {
         return;
     }
-    let base = fft_base(lay, q);
+    var base: u32;
+    if (ONE_GROUP) {
+        base = lay.offset + q * lay.bs0;
+    } else if (FAST_DIV) {
+        let g = divmod_small(q, lay.bg, lay.inv_bg);
+        base = lay.offset + g.x * lay.bs1 + g.y * lay.bs0;
+    } else {
+        base = fft_base(lay, q);
+    }
     let k = j % NS;
     let tb = lay.tw_off + k * (RADIX - 1u);
     let o = (j / NS) * NS * RADIX + k;

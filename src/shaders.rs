@@ -25,7 +25,8 @@ pub const FFT_BAND_IO: &str = include_str!("../shaders/fft_band_io.wgsl");
 pub const FRAME: &str = include_str!("../shaders/frame.wgsl");
 /// Phase difference, Butterworth IIR, ideal-filter accumulation and synthesis.
 pub const PHASE: &str = include_str!("../shaders/phase.wgsl");
-/// Temporal-filter state in f32 (accessors used by [`PHASE`]).
+/// Temporal-filter state in f32 (accessors used by [`PHASE`]; binding 2, see
+/// [`state_at_binding`]).
 pub const STATE_F32: &str = include_str!("../shaders/common/state_f32.wgsl");
 /// Temporal-filter state packed as binary16 pairs (accessors used by [`PHASE`]).
 pub const STATE_F16: &str = include_str!("../shaders/common/state_f16.wgsl");
@@ -33,6 +34,10 @@ pub const STATE_F16: &str = include_str!("../shaders/common/state_f16.wgsl");
 pub const AMPLIFY: &str = include_str!("../shaders/amplify.wgsl");
 /// `amplified(c, r, dphi, alpha)`, shared by [`AMPLIFY`] and [`FFT_AMPLIFY_IO`].
 pub const AMPLIFY_FN: &str = include_str!("../shaders/common/amplify_fn.wgsl");
+/// `phase_diff` and `butterworth_step`, shared by [`PHASE`] and [`FFT_PHASE_IO`].
+pub const PHASE_FN: &str = include_str!("../shaders/common/phase_fn.wgsl");
+/// Phase, Butterworth and amplification hook of the collapse's first fused FFT pass.
+pub const FFT_PHASE_IO: &str = include_str!("../shaders/fft_phase_io.wgsl");
 /// Amplification hook of the collapse's first fused FFT pass.
 pub const FFT_AMPLIFY_IO: &str = include_str!("../shaders/fft_amplify_io.wgsl");
 /// Amplitude-weighted Gaussian blur of the filtered phase.
@@ -74,6 +79,14 @@ pub fn compose(consts: &[Const], parts: &[&str]) -> String {
         s.push_str(p);
     }
     s
+}
+
+/// A state snippet ([`STATE_F32`] or [`STATE_F16`]) with its buffer at `binding` instead of 2.
+pub fn state_at_binding(snippet: &str, binding: u32) -> String {
+    snippet.replace(
+        "@group(0) @binding(2) var<storage, read_write> state",
+        &format!("@group(0) @binding({binding}) var<storage, read_write> state"),
+    )
 }
 
 /// Validate a WGSL module with naga; the error names the kernel and is rendered with the

@@ -1,7 +1,9 @@
 //! Every shader family validates with naga (with representative constants), and host structs
 //! shared with WGSL have the same layout as naga reflects.
 
-use phasemag::fft::gpu::{bluestein_source, pass_source, pass_source_io, wg_source, PassIo};
+use phasemag::fft::gpu::{
+    bluestein_source, pass_source, pass_source_io, wg_source, PassIo, PassShape,
+};
 use phasemag::fft::plan::{factorize, Stockham};
 use phasemag::fft::{Direction, FftLayout};
 use phasemag::shaders::validate;
@@ -14,6 +16,13 @@ fn fft_shaders_validate() {
             for jfast in [true, false] {
                 let src = pass_source(radix * 4, radix, 4, dir, jfast);
                 validate(&format!("fft_pass r={radix}"), &src).unwrap_or_else(|e| panic!("{e}"));
+                let shape = PassShape {
+                    one_group: true,
+                    fast_div: true,
+                };
+                let src = pass_source_io(radix * 4, radix, 4, dir, jfast, PassIo::Plain, shape);
+                validate(&format!("fft_pass r={radix} {shape:?}"), &src)
+                    .unwrap_or_else(|e| panic!("{e}"));
             }
             // Band I/O fused into the first (load, rows) and last (accumulate, columns) pass.
             for (io, jfast) in [
@@ -22,8 +31,12 @@ fn fft_shaders_validate() {
                 (PassIo::AmplifyLoad { attenuate: false }, true),
                 (PassIo::AmplifyLoad { attenuate: true }, true),
             ] {
-                for ns in [1usize, 4] {
-                    let src = pass_source_io(radix * 4, radix, ns, dir, jfast, io);
+                for (ns, fast) in [(1usize, false), (4, true)] {
+                    let shape = PassShape {
+                        one_group: fast,
+                        fast_div: fast,
+                    };
+                    let src = pass_source_io(radix * 4, radix, ns, dir, jfast, io, shape);
                     validate(&format!("fft_pass r={radix} {io:?}"), &src)
                         .unwrap_or_else(|e| panic!("{e}"));
                 }
@@ -85,8 +98,8 @@ fn fft_layout_matches_wgsl() {
         ("tw_off", &l.tw_off as *const _ as usize),
         ("scale", &l.scale as *const _ as usize),
         ("m", &l.m as *const _ as usize),
-        ("pad0", &l.pad0 as *const _ as usize),
-        ("pad1", &l.pad1 as *const _ as usize),
+        ("inv_batch", &l.inv_batch as *const _ as usize),
+        ("inv_bg", &l.inv_bg as *const _ as usize),
     ];
     assert_eq!(members.len(), host.len());
     for ((wname, woff), (hname, hptr)) in members.iter().zip(host) {

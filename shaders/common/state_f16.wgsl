@@ -13,10 +13,10 @@ fn store_z(s: u32, i: u32, n: u32, z: vec2<f32>) {
     state[s * n + i] = pack2x16float(z);
 }
 
-fn acc_get(k: u32) -> f32 {
-    return unpack2x16float(state[k]).x;
+fn acc_get(b: u32, i: u32, n: u32) -> vec2<f32> {
+    return unpack2x16float(state[b * n + i]);
 }
 
-fn acc_set(k: u32, v: f32) {
-    state[k] = pack2x16float(vec2<f32>(v, 0.0));
+fn acc_set(b: u32, i: u32, n: u32, v: vec2<f32>) {
+    state[b * n + i] = pack2x16float(v);
 }

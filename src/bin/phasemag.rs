@@ -992,6 +992,25 @@ fn peak_rss_kib() -> Option<u64> {
         .and_then(|v| v.parse().ok())
 }
 
+/// Per-stage median over several timed frames (stages matched by position).
+fn median_stages(runs: &[Vec<phasemag::gpu::StageTime>]) -> Vec<phasemag::gpu::StageTime> {
+    let Some(first) = runs.first() else {
+        return Vec::new();
+    };
+    first
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            let mut v: Vec<f64> = runs.iter().filter_map(|r| r.get(k).map(|x| x.ms)).collect();
+            v.sort_by(f64::total_cmp);
+            phasemag::gpu::StageTime {
+                stage: s.stage.clone(),
+                ms: v[v.len() / 2],
+            }
+        })
+        .collect()
+}
+
 #[allow(clippy::too_many_arguments)]
 fn bench(
     width: usize,
@@ -1034,22 +1053,35 @@ fn bench(
     let gpu = Gpu::new()?;
     let fft = FftEngine::new(&gpu);
     let t0 = std::time::Instant::now();
-    let mut mag = Magnifier::new(&gpu, &fft, height, width, &p, frames.max(25))?;
+    // Warm-up + timed + 3 stage-timing frames (the ideal filter needs the clip length).
+    let clip = (frames + 4).max(25);
+    let mut mag = Magnifier::new(&gpu, &fft, height, width, &p, clip)?;
     let setup_s = t0.elapsed().as_secs_f64();
     mag.set_reference(&gpu, &distinct[0])?;
     if mag.needs_analysis() {
-        for t in 0..frames.max(25) {
+        for t in 0..clip {
             mag.analyse(&gpu, t, &distinct[t % distinct.len()])?;
         }
     }
-    let (_, stages) = mag.push_timed(&gpu, 0, &distinct[0], true)?;
+    // Warm-up frame (first use of every pipeline), then the timed stream, then the per-stage
+    // GPU times as the median of three more frames (one frame's timestamps can be disturbed by
+    // first use or by the host).
+    mag.push(&gpu, 0, &distinct[0])?;
     let t1 = std::time::Instant::now();
-    for t in 0..frames {
+    for t in 1..=frames {
         mag.submit(&gpu, t, &distinct[t % distinct.len()])?;
         mag.collect(&gpu)?;
     }
     let secs = t1.elapsed().as_secs_f64();
-    let est = Magnifier::memory_estimate(height, width, &p, frames.max(25))?;
+    let mut runs = Vec::new();
+    for t in frames + 1..=frames + 3 {
+        runs.push(
+            mag.push_timed(&gpu, t, &distinct[t % distinct.len()], true)?
+                .1,
+        );
+    }
+    let stages = median_stages(&runs);
+    let est = Magnifier::memory_estimate(height, width, &p, clip)?;
     let device = est.total + fft.scratch_bytes();
     let report = serde_json::json!({
         "adapter": gpu.summary().adapter,

@@ -46,10 +46,10 @@ pub struct FftLayout {
     pub scale: f32,
     /// Bluestein inner length.
     pub m: u32,
-    /// Padding to 16 bytes.
-    pub pad0: u32,
-    /// Padding to 16 bytes.
-    pub pad1: u32,
+    /// `1 / batch` in f32, for the division-free split of a flat invocation index.
+    pub inv_batch: f32,
+    /// `1 / bg` in f32, for the division-free split of a transform index into its group.
+    pub inv_bg: f32,
 }
 
 /// Where a batch of 1-D transforms lies in a buffer (units: complex elements).
@@ -126,8 +126,8 @@ impl Strided {
             tw_off: 0,
             scale: 1.0,
             m: 0,
-            pad0: 0,
-            pad1: 0,
+            inv_batch: 1.0 / self.batch.max(1) as f32,
+            inv_bg: 1.0 / self.bg.max(1) as f32,
         }
     }
 }
@@ -256,12 +256,44 @@ pub struct AmpBuffers<'a> {
     pub attenuate: bool,
 }
 
+/// The buffers a first pass with phase, Butterworth update and amplification uses.
+#[derive(Clone, Copy, Debug)]
+pub struct PhaseAmpBuffers<'a> {
+    /// Band coefficients of the current frame, complex.
+    pub coef: &'a GpuBuffer,
+    /// Reference frame's coefficients.
+    pub refc: &'a GpuBuffer,
+    /// Butterworth state (layout of `shaders/common/state_f32.wgsl` or `state_f16.wgsl`).
+    pub state: &'a GpuBuffer,
+    /// Biquad sections, 5 f32 each.
+    pub sos: &'a GpuBuffer,
+    /// Filtered phase (written), f32 per coefficient.
+    pub dphi: &'a GpuBuffer,
+    /// `AmpParams` uniform (coefficient count, α).
+    pub params: &'a GpuBuffer,
+    /// Biquad sections.
+    pub nsec: u32,
+    /// State stored as binary16 pairs.
+    pub f16_state: bool,
+    /// Attenuate other motion.
+    pub attenuate: bool,
+}
+
+/// What the collapse's first pass loads instead of already amplified bands.
+#[derive(Clone, Copy, Debug)]
+pub enum Amplified<'a> {
+    /// Amplify filtered phase computed by an earlier dispatch.
+    Filtered(AmpBuffers<'a>),
+    /// Compute phase, filter and amplify in the pass (streaming Butterworth, one α).
+    Streaming(PhaseAmpBuffers<'a>),
+}
+
 #[derive(Clone, Copy)]
 enum Fuse<'a> {
     None,
     Load(BandBuffers<'a>),
     Accumulate(BandBuffers<'a>),
-    Amplify(AmpBuffers<'a>),
+    Amplify(Amplified<'a>),
 }
 
 /// Plans, compiles and binds FFTs; caches plans, kernels and scratch buffers.
@@ -299,12 +331,41 @@ pub enum PassIo {
         /// Attenuate other motion.
         attenuate: bool,
     },
+    /// Read `src` as band coefficients, compute the phase difference to the reference, run
+    /// the Butterworth update (state and filtered phase written back) and load the amplified
+    /// coefficient (`shaders/fft_phase_io.wgsl`).
+    PhaseAmplifyLoad {
+        /// Attenuate other motion.
+        attenuate: bool,
+        /// Biquad sections.
+        nsec: u32,
+        /// State stored as binary16 pairs.
+        f16_state: bool,
+    },
 }
 
 /// The WGSL source of one Stockham pass kernel (any radix the generator supports, see
 /// [`codegen::supported`]).
 pub fn pass_source(n: usize, radix: usize, ns: usize, dir: Direction, jfast: bool) -> String {
-    pass_source_io(n, radix, ns, dir, jfast, PassIo::Plain)
+    pass_source_io(
+        n,
+        radix,
+        ns,
+        dir,
+        jfast,
+        PassIo::Plain,
+        PassShape::default(),
+    )
+}
+
+/// Layout facts a pass kernel is specialised on (so it can skip integer divisions).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PassShape {
+    /// Every transform is in the layout's first group (`batch ≤ bg`): start = offset + q·bs0.
+    pub one_group: bool,
+    /// The dispatch has fewer than 2^24 invocations: the flat index is split with an f32
+    /// reciprocal instead of an integer division.
+    pub fast_div: bool,
 }
 
 /// [`pass_source`] with band I/O fused into the loads or stores.
@@ -315,6 +376,7 @@ pub fn pass_source_io(
     dir: Direction,
     jfast: bool,
     io: PassIo,
+    shape: PassShape,
 ) -> String {
     let ind = if io == PassIo::BandAccumulate {
         "        "
@@ -322,12 +384,21 @@ pub fn pass_source_io(
         "    "
     };
     let mut body = String::new();
+    if io == PassIo::BandLoad {
+        // Rows of the K band images: row q is crop row q % hb of its band.
+        body.push_str(if shape.fast_div {
+            "    let row_off = band_row(bp, divmod_small(q, bp.hb, bp.inv_hb).y) * bp.full_w;\n"
+        } else {
+            "    let row_off = band_row(bp, q % bp.hb) * bp.full_w;\n"
+        });
+    }
     let mut xs = Vec::with_capacity(radix);
     for r in 0..radix {
         let e = format!("base + (j + {r}u * NB) * lay.es");
         let load = match io {
-            PassIo::BandLoad => format!("band_load({e})"),
+            PassIo::BandLoad => format!("band_load({e}, row_off, j + {r}u * NB)"),
             PassIo::AmplifyLoad { .. } => format!("amplify_load({e})"),
+            PassIo::PhaseAmplifyLoad { .. } => format!("phase_amplify_load({e})"),
             _ => format!("src[{e}]"),
         };
         body.push_str(&format!("{ind}let x{r} = {load};\n"));
@@ -365,11 +436,13 @@ pub fn pass_source_io(
                 "        let e{r} = base + (o + {r}u * NS) * lay.es;\n        s{r} += (2.0 * filt[e{r}]) * {y};\n"
             ));
             post.push_str(&format!(
-                "    band_accumulate(base0 + (o + {r}u * NS) * lay.es, s{r} * lay.scale);\n"
+                "    band_accumulate(o + {r}u * NS, col, s{r} * lay.scale);\n"
             ));
         }
+        // Columns of one band: q < bg is the crop column; band b's column starts at
+        // offset + b·bs1 + q·bs0.
         let main = format!(
-            "{pre}    for (var band = 0u; band < bp.k; band++) {{\n        let base = fft_base(lay, q + band * lay.bg);\n{body}    }}\n    let base0 = fft_base(lay, q);\n{post}"
+            "{pre}    for (var band = 0u; band < bp.k; band++) {{\n        let base = lay.offset + band * lay.bs1 + q * lay.bs0;\n{body}    }}\n    let col = band_col(bp, q);\n{post}"
         );
         shaders::FFT_PASS
             .replace("    //@BUTTERFLY\n", &main)
@@ -399,6 +472,8 @@ pub fn pass_source_io(
         Const::F32("DIR", dir.sign()),
         Const::U32("WG_X", WG_X),
         Const::Bool("JFAST", jfast),
+        Const::Bool("ONE_GROUP", shape.one_group),
+        Const::Bool("FAST_DIV", shape.fast_div),
     ];
     match io {
         PassIo::Plain => parts.push(&kernel),
@@ -408,6 +483,32 @@ pub fn pass_source_io(
         PassIo::AmplifyLoad { attenuate } => {
             consts.push(Const::Bool("ATTENUATE", attenuate));
             parts.extend([shaders::AMPLIFY_FN, &kernel, shaders::FFT_AMPLIFY_IO]);
+        }
+        PassIo::PhaseAmplifyLoad {
+            attenuate,
+            nsec,
+            f16_state,
+        } => {
+            consts.push(Const::Bool("ATTENUATE", attenuate));
+            consts.push(Const::U32("NSEC", nsec));
+            let state = if f16_state {
+                shaders::STATE_F16
+            } else {
+                shaders::STATE_F32
+            };
+            let state = shaders::state_at_binding(state, 7);
+            return shaders::compose(
+                &consts,
+                &[
+                    shaders::COMPLEX,
+                    shaders::FFT_PARAMS,
+                    shaders::AMPLIFY_FN,
+                    &state,
+                    shaders::PHASE_FN,
+                    &kernel,
+                    shaders::FFT_PHASE_IO,
+                ],
+            );
         }
     }
     shaders::compose(&consts, &parts)
@@ -722,7 +823,8 @@ impl FftEngine {
         let npass = passes.len();
         let mut input: &GpuBuffer = match fuse {
             Fuse::Load(b) => b.full,
-            Fuse::Amplify(a) => a.coef,
+            Fuse::Amplify(Amplified::Filtered(a)) => a.coef,
+            Fuse::Amplify(Amplified::Streaming(a)) => a.coef,
             _ => data,
         };
         for (i, p) in passes.iter().enumerate() {
@@ -732,8 +834,13 @@ impl FftEngine {
                 Fuse::Load(_) | Fuse::Amplify(_) => (
                     match (i, fuse) {
                         (0, Fuse::Load(_)) => PassIo::BandLoad,
-                        (0, Fuse::Amplify(a)) => PassIo::AmplifyLoad {
+                        (0, Fuse::Amplify(Amplified::Filtered(a))) => PassIo::AmplifyLoad {
                             attenuate: a.attenuate,
+                        },
+                        (0, Fuse::Amplify(Amplified::Streaming(a))) => PassIo::PhaseAmplifyLoad {
+                            attenuate: a.attenuate,
+                            nsec: a.nsec,
+                            f16_state: a.f16_state,
                         },
                         _ => PassIo::Plain,
                     },
@@ -763,32 +870,58 @@ impl FftEngine {
                 PassIo::AmplifyLoad { .. } => {
                     acc.extend([Access::Read, Access::Read, Access::Uniform])
                 }
+                PassIo::PhaseAmplifyLoad { .. } => acc.extend([
+                    Access::Read,
+                    Access::Read,
+                    Access::Uniform,
+                    Access::ReadWrite,
+                    Access::ReadWrite,
+                ]),
                 _ => acc.extend([Access::Read, Access::Uniform]),
             }
-            let k = self.kernel(
-                gpu,
-                &format!("fft pass n={n} r={} {io:?}", p.radix),
-                pass_source_io(n, p.radix, p.ns, dir, jfast, io),
-                &acc,
-            )?;
             let transforms = if io == PassIo::BandAccumulate {
                 layout.bg
             } else {
                 layout.batch
             };
             let threads = (transforms * (n / p.radix)) as u64;
+            let shape = PassShape {
+                one_group: layout.batch <= layout.bg,
+                fast_div: threads < (1 << 24),
+            };
+            let k = self.kernel(
+                gpu,
+                &format!("fft pass n={n} r={} {io:?}", p.radix),
+                pass_source_io(n, p.radix, p.ns, dir, jfast, io, shape),
+                &acc,
+            )?;
             let (groups, gx) = gpu.grid(threads.div_ceil(WG_X as u64))?;
             let mut l = layout.layout();
             l.grid_x = gx;
             l.tw_off = p.tw_offset as u32;
             l.scale = if last { scale } else { 1.0 };
+            l.inv_batch = 1.0 / transforms.max(1) as f32;
             let ub = gpu.buffer_from("fft layout", &[l])?;
             let bindings = match (io, fuse) {
                 (PassIo::Plain, _) | (_, Fuse::None) => gpu.bind(
                     &k,
                     [input.into(), output.into(), (&tw).into(), (&ub).into()],
                 )?,
-                (_, Fuse::Amplify(a)) => gpu.bind(
+                (_, Fuse::Amplify(Amplified::Streaming(a))) => gpu.bind(
+                    &k,
+                    [
+                        input.into(),
+                        output.into(),
+                        (&tw).into(),
+                        (&ub).into(),
+                        a.sos.into(),
+                        a.refc.into(),
+                        a.params.into(),
+                        a.state.into(),
+                        a.dphi.into(),
+                    ],
+                )?,
+                (_, Fuse::Amplify(Amplified::Filtered(a))) => gpu.bind(
                     &k,
                     [
                         input.into(),
@@ -886,7 +1019,7 @@ impl FftEngine {
         gpu: &Gpu,
         data: &GpuBuffer,
         grid: Images,
-        amp: AmpBuffers<'_>,
+        amp: Amplified<'_>,
         band: BandBuffers<'_>,
     ) -> Result<Option<BoundFft>> {
         self.bind_2d_fused(

@@ -22,7 +22,7 @@ use bytemuck::{Pod, Zeroable};
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::fft::{AmpBuffers, BoundFft, FftEngine};
+use crate::fft::{AmpBuffers, Amplified, BoundFft, FftEngine, PhaseAmpBuffers};
 use crate::gpu::{Access, Batch, Bindings, Gpu, GpuBuffer, Kernel, StageTime};
 use crate::pyramid::filters::FilterBank;
 use crate::pyramid::gpu::{element_kernel, GpuPyramid, LevelShape, WG_X};
@@ -219,6 +219,9 @@ pub struct Magnifier {
     /// Per α, per band group: the collapse transform that loads the amplified coefficients
     /// itself (`None`: amplify dispatch, then the group's usual collapse).
     collapse_ffts: Vec<Vec<Option<BoundFft>>>,
+    /// Per band group: phase and temporal filter run inside the collapse's first pass (no
+    /// separate phase dispatch).
+    phase_fused: Vec<bool>,
     params: MagnifyParams,
     bank: FilterBank,
     pyr: GpuPyramid,
@@ -415,7 +418,7 @@ impl Magnifier {
         } else {
             shaders::STATE_F32
         };
-        let body = format!("{state_src}\n{}", shaders::PHASE);
+        let body = format!("{state_src}\n{}\n{}", shaders::PHASE_FN, shaders::PHASE);
         let (k_phase, k_phase_synth) = match params.temporal {
             Temporal::Butterworth { .. } => (
                 element_kernel(
@@ -496,6 +499,12 @@ impl Magnifier {
         let mut levels = Vec::new();
         // [group][α] while building; stored as [α][group].
         let mut collapse_ffts: Vec<Vec<Option<BoundFft>>> = Vec::new();
+        // One α, streaming filter, no blur: phase difference, Butterworth update and
+        // amplification all ride in the collapse's first band FFT pass where it is fusable.
+        let streaming_fusion = matches!(params.temporal, Temporal::Butterworth { .. })
+            && params.alphas.len() == 1
+            && params.sigma == 0.0;
+        let mut phase_fused = Vec::new();
         for (l, shape) in pyr.shapes().into_iter().enumerate() {
             let n = shape.coefficients();
             let refc = gpu.buffer("reference coefficients", (n * 8) as u64)?;
@@ -507,7 +516,7 @@ impl Magnifier {
                 (true, Temporal::Butterworth { .. }) => 2 * nsec * n,
                 (true, Temporal::Ideal) => 2 * bins.len() * n,
             };
-            let state = gpu.buffer("temporal state", (state_len.max(1) * 4) as u64)?;
+            let state = gpu.buffer("temporal state", (state_len.max(2) * 4) as u64)?;
             let (phase_groups, gx) = gpu.grid((n as u64).div_ceil(WG_X as u64))?;
             let pp = gpu.buffer_from(
                 "phase params",
@@ -554,20 +563,31 @@ impl Magnifier {
                         (&ap).into(),
                     ],
                 )?);
-                amp_ffts.push(pyr.bind_amplified_collapse(
-                    gpu,
-                    fft,
-                    l,
-                    AmpBuffers {
+                let amplified = if streaming_fusion {
+                    Amplified::Streaming(PhaseAmpBuffers {
+                        coef,
+                        refc: &refc,
+                        state: &keep[0],
+                        sos: &sos_buf,
+                        dphi: &dphi,
+                        params: &ap,
+                        nsec: nsec as u32,
+                        f16_state,
+                        attenuate: params.attenuate,
+                    })
+                } else {
+                    Amplified::Filtered(AmpBuffers {
                         coef,
                         dphi: &dphi,
                         refc: &refc,
                         params: &ap,
                         attenuate: params.attenuate,
-                    },
-                )?);
+                    })
+                };
+                amp_ffts.push(pyr.bind_amplified_collapse(gpu, fft, l, amplified)?);
                 keep.push(ap);
             }
+            phase_fused.push(streaming_fusion && amp_ffts.iter().all(Option::is_some));
             let blur_binds = match &blur_setup {
                 Some(((k0, k1), weights)) => {
                     let tmp = gpu.buffer("blur scratch", (n * 8) as u64)?;
@@ -621,6 +641,7 @@ impl Magnifier {
         }
         Ok(Magnifier {
             collapse_ffts: by_alpha,
+            phase_fused,
             params: params.clone(),
             bank,
             pyr,
@@ -762,8 +783,16 @@ impl Magnifier {
     fn encode_phase<'a>(&'a self, b: &mut Batch<'a>) {
         b.stage("phase: temporal filter");
         let k = self.k_phase_synth.as_ref().unwrap_or(&self.k_phase);
-        for (s, _) in self.levels.iter().zip(&self.active).filter(|(_, &a)| a) {
-            b.dispatch(k, &s.phase_bind, s.phase_groups);
+        for (g, (s, _)) in self
+            .levels
+            .iter()
+            .zip(&self.active)
+            .enumerate()
+            .filter(|(_, (_, &a))| a)
+        {
+            if !self.phase_fused[g] {
+                b.dispatch(k, &s.phase_bind, s.phase_groups);
+            }
         }
         if let (Some((k0, k1)), true) = (&self.k_blur, self.params.sigma > 0.0) {
             b.stage("phase: blur");

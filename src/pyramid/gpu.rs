@@ -14,7 +14,7 @@ use bytemuck::{Pod, Zeroable};
 use super::filters::FilterBank;
 use super::pad::PadPlan;
 use crate::error::Result;
-use crate::fft::{AmpBuffers, BandBuffers, BoundFft, Direction, FftEngine, Images};
+use crate::fft::{Amplified, BandBuffers, BoundFft, Direction, FftEngine, Images};
 use crate::gpu::{Access, Batch, Bindings, Gpu, GpuBuffer, Kernel};
 use crate::shaders::{self, Const};
 
@@ -37,8 +37,8 @@ pub struct BandParams {
     pub k: u32,
     /// Dispatch grid x extent (workgroups).
     pub grid_x: u32,
-    /// Padding.
-    pub pad0: u32,
+    /// `1 / hb` in f32 (division-free row split in the fused band load).
+    pub inv_hb: f32,
     /// Padding.
     pub pad1: u32,
 }
@@ -348,6 +348,7 @@ impl GpuPyramid {
                 wb: wb as u32,
                 k: k as u32,
                 grid_x: gx,
+                inv_hb: 1.0 / hb as f32,
                 ..Default::default()
             };
             let pe = gpu.buffer_from("band params", &[params(gx_e)])?;
@@ -531,7 +532,7 @@ impl GpuPyramid {
         gpu: &Gpu,
         fft: &FftEngine,
         l: usize,
-        amp: AmpBuffers<'_>,
+        amp: Amplified<'_>,
     ) -> Result<Option<BoundFft>> {
         let lv = &self.levels[l];
         if lv.accumulate.is_some() {
