@@ -10,12 +10,22 @@
 
 // Element e of the band storage sits at full-spectrum row offset `row_off` (band_row · W) and
 // crop column j.
+// Where the filter is zero (half the crop: bands are one-sided) the spectrum is not read; on
+// llvmpipe a masked-off lane skips its load.
 fn band_load(e: u32, row_off: u32, j: u32) -> vec2<f32> {
-    return src[row_off + band_col(bp, j)] * filt[e];
+    let f = filt[e];
+    var v = vec2<f32>(0.0, 0.0);
+    if (f != 0.0) {
+        v = src[row_off + band_col(bp, j)] * f;
+    }
+    return v;
 }
 
 // Crop row i of the column whose full-spectrum column is `col`.
+// Outside every band's support the sum is exactly zero and the accumulator is left alone.
 fn band_accumulate(i: u32, col: u32, v: vec2<f32>) {
-    let f = band_row(bp, i) * bp.full_w + col;
-    dst[f] = dst[f] + v;
+    if (any(v != vec2<f32>(0.0, 0.0))) {
+        let f = band_row(bp, i) * bp.full_w + col;
+        dst[f] = dst[f] + v;
+    }
 }
