@@ -3,10 +3,11 @@
 // JFAST (true: neighbouring invocations take neighbouring butterflies of one transform, for
 // contiguous rows; false: neighbouring transforms, for columns), ONE_GROUP (all transforms in
 // one group of the layout, so no division finds a transform's start), FAST_DIV (the dispatch
-// covers < 2^24 invocations: split the flat index without an integer division). The host generates the
-// butterfly (src/fft/codegen.rs) in place of the BUTTERFLY marker: it loads x0..x{RADIX-1}
-// (`load(r)`), applies the pass twiddles (`twiddle(r, x)`), computes the small DFT in
-// straight-line code and stores every output with `store(r, y)`.
+// covers < 2^24 invocations: split the flat index without an integer division). The host
+// replaces PASS_BATCH (lay.batch, or lay.bg when a pass accumulates over the bands) and, at the
+// BUTTERFLY marker, inserts the generated butterfly (src/fft/codegen.rs): loads x0..x{RADIX-1},
+// applies the pass twiddles, computes the small DFT in straight-line code and stores (or
+// accumulates) every output.
 
 @group(0) @binding(0) var<storage, read> src: array<vec2<f32>>;
 @group(0) @binding(1) var<storage, read_write> dst: array<vec2<f32>>;
@@ -24,14 +25,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
         j = flat % NB;
         q = flat / NB;
     } else if (FAST_DIV) {
-        let d = divmod_small(flat, lay.batch, lay.inv_batch);
+        let d = divmod_small(flat, PASS_BATCH, lay.inv_batch);
         j = d.x;
         q = d.y;
     } else {
-        q = flat % lay.batch;
-        j = flat / lay.batch;
+        q = flat % PASS_BATCH;
+        j = flat / PASS_BATCH;
     }
-    if (q >= lay.batch || j >= NB) {
+    if (q >= PASS_BATCH || j >= NB) {
         return;
     }
     var base: u32;

@@ -83,8 +83,13 @@ pub fn compose(consts: &[Const], parts: &[&str]) -> String {
 
 /// A state snippet ([`STATE_F32`] or [`STATE_F16`]) with its buffer at `binding` instead of 2.
 pub fn state_at_binding(snippet: &str, binding: u32) -> String {
+    const DECL: &str = "@group(0) @binding(2) var<storage, read_write> state";
+    assert!(
+        snippet.contains(DECL),
+        "state snippet lost its binding-2 declaration"
+    );
     snippet.replace(
-        "@group(0) @binding(2) var<storage, read_write> state",
+        DECL,
         &format!("@group(0) @binding({binding}) var<storage, read_write> state"),
     )
 }

@@ -25,16 +25,31 @@ fn fft_shaders_validate() {
                     .unwrap_or_else(|e| panic!("{e}"));
             }
             // Band I/O fused into the first (load, rows) and last (accumulate, columns) pass.
-            for (io, jfast) in [
+            let mut ios = vec![
                 (PassIo::BandLoad, true),
                 (PassIo::BandAccumulate, false),
-                (PassIo::AmplifyLoad { attenuate: false }, true),
-                (PassIo::AmplifyLoad { attenuate: true }, true),
-            ] {
-                for (ns, fast) in [(1usize, false), (4, true)] {
+                (PassIo::Plain, false),
+            ];
+            for attenuate in [false, true] {
+                ios.push((PassIo::AmplifyLoad { attenuate }, true));
+                for f16_state in [false, true] {
+                    ios.push((
+                        PassIo::PhaseAmplifyLoad {
+                            attenuate,
+                            nsec: 2,
+                            f16_state,
+                        },
+                        true,
+                    ));
+                }
+            }
+            for (io, jfast) in ios {
+                for (ns, one_group, fast_div) in
+                    [(1usize, false, false), (4, true, true), (4, false, true)]
+                {
                     let shape = PassShape {
-                        one_group: fast,
-                        fast_div: fast,
+                        one_group,
+                        fast_div,
                     };
                     let src = pass_source_io(radix * 4, radix, ns, dir, jfast, io, shape);
                     validate(&format!("fft_pass r={radix} {io:?}"), &src)
@@ -53,6 +68,51 @@ fn fft_shaders_validate() {
     for mode in 0..3 {
         validate("fft_bluestein", &bluestein_source(97, mode)).unwrap_or_else(|e| panic!("{e}"));
     }
+}
+
+/// The pyramid, phase, amplify, blur and phase-tracking kernels, composed as the library
+/// composes them (constants and snippets).
+#[test]
+fn element_shaders_validate() {
+    use phasemag::shaders::{self as sh, compose, Const};
+    let check = |label: &str, consts: &[Const], parts: &[&str]| {
+        validate(label, &compose(consts, parts)).unwrap_or_else(|e| panic!("{e}"));
+    };
+    for mode in 0..4u32 {
+        let c = [Const::U32("MODE", mode), Const::U32("WG_X", 64)];
+        check("frame", &c, &[sh::COMPLEX, sh::FRAME]);
+        if mode < 2 {
+            check("band", &c, &[sh::COMPLEX, sh::BAND_INDEX, sh::BAND]);
+        }
+    }
+    for state in [sh::STATE_F32, sh::STATE_F16] {
+        for mode in 0..3u32 {
+            let c = [
+                Const::U32("MODE", mode),
+                Const::U32("NSEC", 2),
+                Const::U32("NBINS", 3),
+                Const::U32("WG_X", 64),
+            ];
+            check("phase", &c, &[sh::COMPLEX, state, sh::PHASE_FN, sh::PHASE]);
+        }
+    }
+    for attenuate in [false, true] {
+        let c = [Const::Bool("ATTENUATE", attenuate), Const::U32("WG_X", 64)];
+        check("amplify", &c, &[sh::COMPLEX, sh::AMPLIFY_FN, sh::AMPLIFY]);
+    }
+    for mode in 0..2u32 {
+        let c = [
+            Const::U32("MODE", mode),
+            Const::U32("RADIUS", 6),
+            Const::U32("WG_X", 64),
+        ];
+        check("blur", &c, &[sh::COMPLEX, sh::BLUR]);
+    }
+    check(
+        "phase track",
+        &[Const::U32("WG", 64)],
+        &[sh::COMPLEX, sh::PHASE_TRACK],
+    );
 }
 
 #[test]
@@ -100,6 +160,35 @@ fn fft_layout_matches_wgsl() {
         ("m", &l.m as *const _ as usize),
         ("inv_batch", &l.inv_batch as *const _ as usize),
         ("inv_bg", &l.inv_bg as *const _ as usize),
+    ];
+    assert_eq!(members.len(), host.len());
+    for ((wname, woff), (hname, hptr)) in members.iter().zip(host) {
+        assert_eq!(wname, hname);
+        assert_eq!(*woff as usize, hptr - base, "member {wname}");
+    }
+}
+
+#[test]
+fn band_params_match_wgsl() {
+    use phasemag::pyramid::gpu::BandParams;
+    use phasemag::shaders::{self as sh, compose, Const};
+    let src = compose(
+        &[Const::U32("MODE", 0), Const::U32("WG_X", 64)],
+        &[sh::COMPLEX, sh::BAND_INDEX, sh::BAND],
+    );
+    let (members, size) = wgsl_layout(&src, "BandParams");
+    assert_eq!(size as usize, std::mem::size_of::<BandParams>());
+    let p = BandParams::default();
+    let base = &p as *const _ as usize;
+    let host = [
+        ("full_h", &p.full_h as *const _ as usize),
+        ("full_w", &p.full_w as *const _ as usize),
+        ("hb", &p.hb as *const _ as usize),
+        ("wb", &p.wb as *const _ as usize),
+        ("k", &p.k as *const _ as usize),
+        ("grid_x", &p.grid_x as *const _ as usize),
+        ("inv_hb", &p.inv_hb as *const _ as usize),
+        ("pad1", &p.pad1 as *const _ as usize),
     ];
     assert_eq!(members.len(), host.len());
     for ((wname, woff), (hname, hptr)) in members.iter().zip(host) {

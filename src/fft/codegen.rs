@@ -278,45 +278,53 @@ pub fn dft_code(inputs: &[String], dir: Direction) -> (String, Vec<String>) {
 }
 
 /// Split `n` (prime factors 2, 3, 5, 7 only) into as few radices as possible, each at most
-/// `max_radix`, balanced so that the passes do similar work; `None` for other `n`.
+/// `max_radix`; among splits with that many passes the one with the smallest largest radix
+/// (balanced passes). Largest radix first; `None` for other `n`.
 pub fn pass_radices(n: usize, max_radix: usize) -> Option<Vec<usize>> {
-    if n == 1 {
-        return Some(vec![]);
+    fn best(
+        n: usize,
+        max_radix: usize,
+        memo: &mut std::collections::HashMap<usize, Option<Vec<usize>>>,
+    ) -> Option<Vec<usize>> {
+        if n == 1 {
+            return Some(vec![]);
+        }
+        if let Some(r) = memo.get(&n) {
+            return r.clone();
+        }
+        let mut found: Option<Vec<usize>> = None;
+        for d in (2..=max_radix.min(n)).filter(|&d| n % d == 0 && supported(d)) {
+            if let Some(mut rest) = best(n / d, max_radix, memo) {
+                rest.push(d);
+                let key = |v: &Vec<usize>| (v.len(), v.iter().copied().max().unwrap_or(0));
+                if found.as_ref().is_none_or(|f| key(&rest) < key(f)) {
+                    found = Some(rest);
+                }
+            }
+        }
+        memo.insert(n, found.clone());
+        found
     }
-    let mut primes = Vec::new();
-    let mut m = n;
-    for p in [7, 5, 3, 2] {
+    if !supported_factors(n) {
+        return None;
+    }
+    let mut r = best(
+        n,
+        max_radix.min(MAX_RADIX),
+        &mut std::collections::HashMap::new(),
+    )?;
+    r.sort_unstable_by(|a, b| b.cmp(a));
+    Some(r)
+}
+
+fn supported_factors(n: usize) -> bool {
+    let mut m = n.max(1);
+    for p in [2, 3, 5, 7] {
         while m % p == 0 {
-            primes.push(p);
             m /= p;
         }
     }
-    if m != 1 || primes.iter().any(|&p| p > max_radix) {
-        return None;
-    }
-    for passes in 1..=primes.len() {
-        // First-fit decreasing into the bin with the smallest product.
-        let mut bins = vec![1usize; passes];
-        let mut ok = true;
-        for &p in &primes {
-            let (i, _) = bins
-                .iter()
-                .enumerate()
-                .filter(|(_, &b)| b * p <= max_radix)
-                .min_by_key(|(_, &b)| b)
-                .unwrap_or((usize::MAX, &0));
-            if i == usize::MAX {
-                ok = false;
-                break;
-            }
-            bins[i] *= p;
-        }
-        if ok {
-            bins.sort_unstable_by(|a, b| b.cmp(a));
-            return Some(bins);
-        }
-    }
-    None
+    m == 1
 }
 
 #[cfg(test)]
@@ -376,6 +384,20 @@ mod tests {
         assert_eq!(pass_radices(500, 64).unwrap(), vec![25, 20]);
         // 1000 has no two factors ≤ 32.
         assert_eq!(pass_radices(1000, 32).unwrap().len(), 3);
+        // 4K UHD and other widths that first-fit packing missed: two passes.
+        assert_eq!(pass_radices(3840, 64).unwrap(), vec![64, 60]);
+        assert_eq!(pass_radices(3456, 64).unwrap(), vec![64, 54]);
+        assert_eq!(pass_radices(1920, 64).unwrap(), vec![48, 40]);
+        for n in (1..=4096).filter(|&n| supported_factors(n)) {
+            let r = pass_radices(n, 64).unwrap();
+            assert_eq!(r.iter().product::<usize>(), n);
+            // Two passes whenever n has a divisor pair ≤ 64.
+            let two =
+                (2..=64).any(|d| n % d == 0 && n / d <= 64 && supported(d) && supported(n / d));
+            if n > 64 && two {
+                assert_eq!(r.len(), 2, "{n}: {r:?}");
+            }
+        }
         assert_eq!(pass_radices(4096, 64).unwrap(), vec![64, 64]);
         assert_eq!(pass_radices(97, 32), None);
         assert_eq!(pass_radices(1, 32), Some(vec![]));

@@ -159,8 +159,13 @@ impl Images {
 
 const WG_X: u32 = 64;
 
-/// Largest radix of one global pass (fewer passes, each with more registers).
+/// Largest radix of one global pass on CPU adapters (fewer passes, each with more registers:
+/// llvmpipe spills to cache-resident stack cheaply).
 pub const PASS_MAX_RADIX: usize = 64;
+
+/// Largest radix of one global pass on GPUs (lengths beyond workgroup memory): register
+/// pressure and occupancy there favour the radices of the workgroup kernel.
+pub const GPU_PASS_MAX_RADIX: usize = 16;
 
 struct Step {
     kernel: Arc<Kernel>,
@@ -303,6 +308,7 @@ pub struct FftEngine {
     scratch: Mutex<HashMap<(u64, u32), GpuBuffer>>,
     rows: Execution,
     columns: Execution,
+    max_radix: usize,
 }
 
 impl std::fmt::Debug for FftEngine {
@@ -444,18 +450,14 @@ pub fn pass_source_io(
         let main = format!(
             "{pre}    for (var band = 0u; band < bp.k; band++) {{\n        let base = lay.offset + band * lay.bs1 + q * lay.bs0;\n{body}    }}\n    let col = band_col(bp, q);\n{post}"
         );
-        shaders::FFT_PASS
-            .replace("    //@BUTTERFLY\n", &main)
-            .replace("lay.batch", "PASS_BATCH")
+        shaders::FFT_PASS.replace("    //@BUTTERFLY\n", &main)
     } else {
         for (r, y) in out.iter().enumerate() {
             body.push_str(&format!(
                 "    dst[base + (o + {r}u * NS) * lay.es] = {y} * lay.scale;\n"
             ));
         }
-        shaders::FFT_PASS
-            .replace("    //@BUTTERFLY\n", &body)
-            .replace("lay.batch", "PASS_BATCH")
+        shaders::FFT_PASS.replace("    //@BUTTERFLY\n", &body)
     };
     // Transforms the dispatch covers: all of them, or one band's worth when accumulating.
     let batch = if io == PassIo::BandAccumulate {
@@ -562,10 +564,14 @@ impl FftEngine {
             AdapterClass::Cpu => Execution::Passes,
             AdapterClass::Gpu => Execution::Workgroup,
         };
-        FftEngine::with_execution(
+        let mut e = FftEngine::with_execution(
             Execution::from_env("PHASEMAG_FFT_ROWS", default),
             Execution::from_env("PHASEMAG_FFT_COLUMNS", default),
-        )
+        );
+        if gpu.class() == AdapterClass::Gpu {
+            e.max_radix = GPU_PASS_MAX_RADIX;
+        }
+        e
     }
 
     /// An engine with the given execution for rows (contiguous transforms) and columns
@@ -577,6 +583,7 @@ impl FftEngine {
             scratch: Mutex::new(HashMap::new()),
             rows,
             columns,
+            max_radix: PASS_MAX_RADIX,
         }
     }
 
@@ -809,7 +816,7 @@ impl FftEngine {
         let n = layout.n;
         let strided = layout.es != 1;
         let scratch = self.scratch(gpu, data.size(), scratch_slot)?;
-        let regrouped = codegen::pass_radices(n, PASS_MAX_RADIX).map(|r| Stockham::new(&r));
+        let regrouped = codegen::pass_radices(n, self.max_radix).map(|r| Stockham::new(&r));
         let plan = regrouped.as_ref().unwrap_or(plan);
         let tw = gpu.buffer_from("fft twiddles", &plan.twiddles)?;
         let mut passes = plan.passes.clone();
@@ -965,7 +972,7 @@ impl FftEngine {
         layout.n > 1
             && layout.batch > 0
             && !(fits && exec == Execution::Workgroup)
-            && codegen::pass_radices(layout.n, PASS_MAX_RADIX).is_some()
+            && codegen::pass_radices(layout.n, self.max_radix).is_some()
     }
 
     /// The pyramid build of one band group fused into its inverse 2-D transform: the first
@@ -1045,6 +1052,10 @@ impl FftEngine {
         let cols = Strided::columns(grid.height, grid.width, grid.count, grid.offset);
         if !self.fusable(gpu, &rows) || !self.fusable(gpu, &cols) {
             return Ok(None);
+        }
+        if grid.offset != 0 {
+            // The fused loads index filters and per-coefficient state from element 0.
+            return Err(Error::gpu("fused band FFTs need their images at element 0"));
         }
         if rows.extent() as u64 * 8 > data.size() {
             return Err(Error::gpu("fused band FFT layout exceeds its buffer"));

@@ -1,11 +1,17 @@
 //! The complex steerable pyramid on the GPU: build (frame → cropped, oriented complex bands)
 //! and collapse (bands → frame), for one frame size, with every buffer and pipeline made once.
 //!
-//! Build: one forward FFT of the frame; per level one dispatch multiplies the spectrum by all K
-//! cropped filters, then one batched inverse FFT at the crop size gives the K band images.
-//! Collapse: the residual `spectrum · lo²` (`+ hi²` with `keep_highpass`) starts the
-//! accumulator; per level one batched forward FFT of the (processed) bands and one dispatch
-//! adding `2 · filter · band` into the accumulator; one inverse FFT; the real part is the frame.
+//! Build: one forward FFT of the frame; per band group (the bands of a level with one crop
+//! size) the spectrum is cropped and multiplied by all K filters and one batched inverse FFT at
+//! the crop size gives the K band images. Collapse: the residual `spectrum · lo²` (`+ hi²` with
+//! `keep_highpass`) starts the accumulator; per group one batched forward FFT of the processed
+//! bands adds `2 · filter · band` into it; one inverse FFT; the real part is the frame.
+//!
+//! Where the band transforms run as global passes (CPU adapters) the crop-and-multiply is the
+//! inverse FFT's first pass and the accumulation the forward FFT's last pass
+//! ([`FftEngine::bind_2d_band_load`], [`FftEngine::bind_2d_band_accumulate`]); the magnifier
+//! can also move amplification into the forward FFT's first pass
+//! ([`GpuPyramid::bind_amplified_collapse`]). Otherwise they are separate dispatches.
 
 use std::sync::Arc;
 
