@@ -311,3 +311,51 @@ fn ideal_clip_in_band_group_passes_equals_one_pass() {
         assert!(d < 1e-5, "passes differ from one pass by {d}");
     }
 }
+
+/// The fused paths (phase, filter update and amplification inside the collapse FFT's first
+/// pass; amplification alone there with several α) against the separate dispatches of the
+/// workgroup-memory execution, which the CPU reference checks above: Butterworth with
+/// attenuate, f16 state, and two α (phase not fused). Tolerance: worst-frame PSNR ≥ 100 dB.
+#[test]
+fn fused_and_separate_dispatches_agree() {
+    let Some(g) = gpu() else { return };
+    let (h, w, t_len, fs) = (64, 96, 24, 64.0);
+    let frames = moving_clip(h, w, t_len, fs, 5.0, 0.3);
+    let fused = FftEngine::with_execution(Execution::Passes, Execution::Passes);
+    let separate = FftEngine::with_execution(Execution::Workgroup, Execution::Workgroup);
+    let run = |fft: &FftEngine, p: &MagnifyParams| -> Vec<Vec<f32>> {
+        let mut mag = Magnifier::new(g, fft, h, w, p, t_len).unwrap();
+        mag.set_reference(g, &to_f32(&frames[0])).unwrap();
+        let mut out = Vec::new();
+        for (t, f) in frames.iter().enumerate() {
+            out.extend(mag.push(g, t, &to_f32(f)).unwrap());
+        }
+        out
+    };
+    let mut cases = Vec::new();
+    let mut p = params(Pyramid::HalfOctave, fs, (4.0, 6.0), 8.0);
+    p.temporal = Temporal::Butterworth { order: 2 };
+    p.attenuate = true;
+    cases.push(("butterworth attenuate", p.clone()));
+    p.attenuate = false;
+    p.state_precision = phasemag::magnify::StatePrecision::F16;
+    cases.push(("butterworth f16 state", p.clone()));
+    p.state_precision = phasemag::magnify::StatePrecision::F32;
+    p.alphas = vec![4.0, 12.0];
+    cases.push(("butterworth two alphas", p));
+    for (name, p) in cases {
+        let a = run(&fused, &p);
+        let b = run(&separate, &p);
+        assert_eq!(a.len(), b.len());
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| {
+                let y: Vec<f64> = y.iter().map(|&v| v as f64).collect();
+                psnr(x, &y)
+            })
+            .fold(f64::INFINITY, f64::min);
+        eprintln!("{name}: fused vs separate worst-frame PSNR {worst:.1} dB");
+        assert!(worst >= 100.0, "{name}: {worst:.1} dB");
+    }
+}
