@@ -2,13 +2,6 @@
 // cannot ride in the collapse's first FFT pass (fft_amplify_io.wgsl).
 // Host-supplied constants: ATTENUATE, WG_X.
 
-struct AmpParams {
-    n: u32,
-    grid_x: u32,
-    alpha: f32,
-    pad0: u32,
-}
-
 @group(0) @binding(0) var<storage, read> coef: array<vec2<f32>>;
 @group(0) @binding(1) var<storage, read> refc: array<vec2<f32>>;
 @group(0) @binding(2) var<storage, read> dphi: array<f32>;

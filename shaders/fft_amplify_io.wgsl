@@ -1,13 +1,6 @@
 // Amplification fused into the first Stockham pass of the collapse's band transform: the pass
 // reads `src` as the band coefficients and loads c * exp(i alpha dphi) (common/amplify_fn.wgsl)
-// instead of a separately amplified copy. Same AmpParams as amplify.wgsl.
-
-struct AmpParams {
-    n: u32,
-    grid_x: u32,
-    alpha: f32,
-    pad0: u32,
-}
+// instead of a separately amplified copy.
 
 @group(0) @binding(4) var<storage, read> dphi: array<f32>;
 @group(0) @binding(5) var<storage, read> refc: array<vec2<f32>>;

@@ -5,13 +5,6 @@
 // filter state (binding 7, from the state accessors) and the filtered phase (kept for
 // inspection) are updated in the same pass. Host-supplied constants: NSEC, ATTENUATE.
 
-struct AmpParams {
-    n: u32,
-    grid_x: u32,
-    alpha: f32,
-    pad0: u32,
-}
-
 @group(0) @binding(4) var<storage, read> sos: array<f32>;
 @group(0) @binding(5) var<storage, read> refc: array<vec2<f32>>;
 @group(0) @binding(6) var<uniform> ap: AmpParams;

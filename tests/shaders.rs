@@ -140,59 +140,65 @@ fn wgsl_layout(src: &str, name: &str) -> (Vec<(String, u32)>, u32) {
     panic!("struct {name} not found");
 }
 
+/// The WGSL struct `name` in `src` has the host struct's size and its members at the host's
+/// offsets, in order.
+fn assert_layout(src: &str, name: &str, host_size: usize, host: &[(&str, usize)]) {
+    let (members, size) = wgsl_layout(src, name);
+    assert_eq!(size as usize, host_size, "{name} size");
+    assert_eq!(members.len(), host.len(), "{name} members");
+    for ((wname, woff), (hname, hoff)) in members.iter().zip(host) {
+        assert_eq!(wname, hname);
+        assert_eq!(*woff as usize, *hoff, "{name}.{wname}");
+    }
+}
+
 #[test]
 fn fft_layout_matches_wgsl() {
+    use std::mem::offset_of;
     let src = pass_source(8, 8, 1, Direction::Forward, true);
-    let (members, size) = wgsl_layout(&src, "FftLayout");
-    assert_eq!(size as usize, std::mem::size_of::<FftLayout>());
-    let l = FftLayout::default();
-    let base = &l as *const _ as usize;
-    let host = [
-        ("batch", &l.batch as *const _ as usize),
-        ("es", &l.es as *const _ as usize),
-        ("bg", &l.bg as *const _ as usize),
-        ("bs0", &l.bs0 as *const _ as usize),
-        ("bs1", &l.bs1 as *const _ as usize),
-        ("offset", &l.offset as *const _ as usize),
-        ("grid_x", &l.grid_x as *const _ as usize),
-        ("tw_off", &l.tw_off as *const _ as usize),
-        ("scale", &l.scale as *const _ as usize),
-        ("m", &l.m as *const _ as usize),
-        ("inv_batch", &l.inv_batch as *const _ as usize),
-        ("inv_bg", &l.inv_bg as *const _ as usize),
-    ];
-    assert_eq!(members.len(), host.len());
-    for ((wname, woff), (hname, hptr)) in members.iter().zip(host) {
-        assert_eq!(wname, hname);
-        assert_eq!(*woff as usize, hptr - base, "member {wname}");
-    }
+    assert_layout(
+        &src,
+        "FftLayout",
+        std::mem::size_of::<FftLayout>(),
+        &[
+            ("batch", offset_of!(FftLayout, batch)),
+            ("es", offset_of!(FftLayout, es)),
+            ("bg", offset_of!(FftLayout, bg)),
+            ("bs0", offset_of!(FftLayout, bs0)),
+            ("bs1", offset_of!(FftLayout, bs1)),
+            ("offset", offset_of!(FftLayout, offset)),
+            ("grid_x", offset_of!(FftLayout, grid_x)),
+            ("tw_off", offset_of!(FftLayout, tw_off)),
+            ("scale", offset_of!(FftLayout, scale)),
+            ("m", offset_of!(FftLayout, m)),
+            ("inv_batch", offset_of!(FftLayout, inv_batch)),
+            ("inv_bg", offset_of!(FftLayout, inv_bg)),
+        ],
+    );
 }
 
 #[test]
 fn band_params_match_wgsl() {
     use phasemag::pyramid::gpu::BandParams;
     use phasemag::shaders::{self as sh, compose, Const};
+    use std::mem::offset_of;
     let src = compose(
         &[Const::U32("MODE", 0), Const::U32("WG_X", 64)],
         &[sh::COMPLEX, sh::BAND_INDEX, sh::BAND],
     );
-    let (members, size) = wgsl_layout(&src, "BandParams");
-    assert_eq!(size as usize, std::mem::size_of::<BandParams>());
-    let p = BandParams::default();
-    let base = &p as *const _ as usize;
-    let host = [
-        ("full_h", &p.full_h as *const _ as usize),
-        ("full_w", &p.full_w as *const _ as usize),
-        ("hb", &p.hb as *const _ as usize),
-        ("wb", &p.wb as *const _ as usize),
-        ("k", &p.k as *const _ as usize),
-        ("grid_x", &p.grid_x as *const _ as usize),
-        ("inv_hb", &p.inv_hb as *const _ as usize),
-        ("pad1", &p.pad1 as *const _ as usize),
-    ];
-    assert_eq!(members.len(), host.len());
-    for ((wname, woff), (hname, hptr)) in members.iter().zip(host) {
-        assert_eq!(wname, hname);
-        assert_eq!(*woff as usize, hptr - base, "member {wname}");
-    }
+    assert_layout(
+        &src,
+        "BandParams",
+        std::mem::size_of::<BandParams>(),
+        &[
+            ("full_h", offset_of!(BandParams, full_h)),
+            ("full_w", offset_of!(BandParams, full_w)),
+            ("hb", offset_of!(BandParams, hb)),
+            ("wb", offset_of!(BandParams, wb)),
+            ("k", offset_of!(BandParams, k)),
+            ("grid_x", offset_of!(BandParams, grid_x)),
+            ("inv_hb", offset_of!(BandParams, inv_hb)),
+            ("pad1", offset_of!(BandParams, pad1)),
+        ],
+    );
 }

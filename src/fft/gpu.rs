@@ -866,26 +866,32 @@ impl FftEngine {
                 }
             };
             let jfast = !strided;
+            // Bindings 0-3 (src, dst, twiddles, layout) and the I/O hook's own from 4 on.
+            let extra: Vec<(&GpuBuffer, Access)> = match (io, fuse) {
+                (PassIo::Plain, _) | (_, Fuse::None) => Vec::new(),
+                (_, Fuse::Amplify(Amplified::Streaming(a))) => vec![
+                    (a.sos, Access::Read),
+                    (a.refc, Access::Read),
+                    (a.params, Access::Uniform),
+                    (a.state, Access::ReadWrite),
+                    (a.dphi, Access::ReadWrite),
+                ],
+                (_, Fuse::Amplify(Amplified::Filtered(a))) => vec![
+                    (a.dphi, Access::Read),
+                    (a.refc, Access::Read),
+                    (a.params, Access::Uniform),
+                ],
+                (_, Fuse::Load(b) | Fuse::Accumulate(b)) => {
+                    vec![(b.filters, Access::Read), (b.params, Access::Uniform)]
+                }
+            };
             let mut acc = vec![
                 Access::Read,
                 Access::ReadWrite,
                 Access::Read,
                 Access::Uniform,
             ];
-            match io {
-                PassIo::Plain => {}
-                PassIo::AmplifyLoad { .. } => {
-                    acc.extend([Access::Read, Access::Read, Access::Uniform])
-                }
-                PassIo::PhaseAmplifyLoad { .. } => acc.extend([
-                    Access::Read,
-                    Access::Read,
-                    Access::Uniform,
-                    Access::ReadWrite,
-                    Access::ReadWrite,
-                ]),
-                _ => acc.extend([Access::Read, Access::Uniform]),
-            }
+            acc.extend(extra.iter().map(|(_, a)| *a));
             let transforms = if io == PassIo::BandAccumulate {
                 layout.bg
             } else {
@@ -909,49 +915,10 @@ impl FftEngine {
             l.scale = if last { scale } else { 1.0 };
             l.inv_batch = 1.0 / transforms.max(1) as f32;
             let ub = gpu.buffer_from("fft layout", &[l])?;
-            let bindings = match (io, fuse) {
-                (PassIo::Plain, _) | (_, Fuse::None) => gpu.bind(
-                    &k,
-                    [input.into(), output.into(), (&tw).into(), (&ub).into()],
-                )?,
-                (_, Fuse::Amplify(Amplified::Streaming(a))) => gpu.bind(
-                    &k,
-                    [
-                        input.into(),
-                        output.into(),
-                        (&tw).into(),
-                        (&ub).into(),
-                        a.sos.into(),
-                        a.refc.into(),
-                        a.params.into(),
-                        a.state.into(),
-                        a.dphi.into(),
-                    ],
-                )?,
-                (_, Fuse::Amplify(Amplified::Filtered(a))) => gpu.bind(
-                    &k,
-                    [
-                        input.into(),
-                        output.into(),
-                        (&tw).into(),
-                        (&ub).into(),
-                        a.dphi.into(),
-                        a.refc.into(),
-                        a.params.into(),
-                    ],
-                )?,
-                (_, Fuse::Load(b) | Fuse::Accumulate(b)) => gpu.bind(
-                    &k,
-                    [
-                        input.into(),
-                        output.into(),
-                        (&tw).into(),
-                        (&ub).into(),
-                        b.filters.into(),
-                        b.params.into(),
-                    ],
-                )?,
-            };
+            let mut slices: Vec<crate::gpu::Slice<'_>> =
+                vec![input.into(), output.into(), (&tw).into(), (&ub).into()];
+            slices.extend(extra.iter().map(|(b, _)| crate::gpu::Slice::from(*b)));
+            let bindings = gpu.bind(&k, slices)?;
             steps.push(Step {
                 kernel: k,
                 bindings,

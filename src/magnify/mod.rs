@@ -161,7 +161,7 @@ pub struct PhaseParams {
     pub scale: f32,
 }
 
-/// Host twin of WGSL `AmpParams` (`shaders/amplify.wgsl`).
+/// Host twin of WGSL `AmpParams` (`shaders/common/amplify_fn.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct AmpParams {
@@ -772,7 +772,7 @@ impl Magnifier {
         let mut b = Batch::new();
         self.pyr.encode_build(&mut b);
         b.stage("phase: ideal accumulate");
-        for (s, _) in self.levels.iter().zip(&self.active).filter(|(_, &a)| a) {
+        for (_, s) in self.active_groups() {
             b.dispatch(&self.k_phase, &s.phase_bind, s.phase_groups);
         }
         gpu.submit(&b);
@@ -780,23 +780,25 @@ impl Magnifier {
         Ok(())
     }
 
+    /// The band groups this magnifier processes, with their indices.
+    fn active_groups(&self) -> impl Iterator<Item = (usize, &LevelState)> {
+        self.levels
+            .iter()
+            .enumerate()
+            .filter(|(g, _)| self.active[*g])
+    }
+
     fn encode_phase<'a>(&'a self, b: &mut Batch<'a>) {
         b.stage("phase: temporal filter");
         let k = self.k_phase_synth.as_ref().unwrap_or(&self.k_phase);
-        for (g, (s, _)) in self
-            .levels
-            .iter()
-            .zip(&self.active)
-            .enumerate()
-            .filter(|(_, (_, &a))| a)
-        {
+        for (g, s) in self.active_groups() {
             if !self.phase_fused[g] {
                 b.dispatch(k, &s.phase_bind, s.phase_groups);
             }
         }
         if let (Some((k0, k1)), true) = (&self.k_blur, self.params.sigma > 0.0) {
             b.stage("phase: blur");
-            for (s, _) in self.levels.iter().zip(&self.active).filter(|(_, &a)| a) {
+            for (_, s) in self.active_groups() {
                 let (b0, b1) = s.blur_binds.as_ref().expect("blur bindings");
                 b.dispatch(k0, b0, s.blur_groups);
                 b.dispatch(k1, b1, s.blur_groups);
@@ -808,13 +810,7 @@ impl Magnifier {
     /// amplified coefficients itself (see [`GpuPyramid::bind_amplified_collapse`]).
     fn encode_amplify<'a>(&'a self, b: &mut Batch<'a>, a: usize) {
         b.stage("amplify");
-        for (g, (s, _)) in self
-            .levels
-            .iter()
-            .zip(&self.active)
-            .enumerate()
-            .filter(|(_, (_, &a))| a)
-        {
+        for (g, s) in self.active_groups() {
             if self.collapse_ffts[a][g].is_none() {
                 b.dispatch(&self.k_amp, &s.amp_binds[a], s.phase_groups);
             }
