@@ -331,21 +331,6 @@ fn supported_factors(n: usize) -> bool {
 mod tests {
     use super::*;
 
-    fn naive(x: &[(f64, f64)], dir: f64) -> Vec<(f64, f64)> {
-        let n = x.len();
-        (0..n)
-            .map(|k| {
-                x.iter().enumerate().fold((0.0, 0.0), |acc, (j, v)| {
-                    let t = -dir * 2.0 * PI * ((j * k) % n) as f64 / n as f64;
-                    (
-                        acc.0 + v.0 * t.cos() - v.1 * t.sin(),
-                        acc.1 + v.0 * t.sin() + v.1 * t.cos(),
-                    )
-                })
-            })
-            .collect()
-    }
-
     #[test]
     fn generated_recipe_is_the_dft() {
         let mut seed = 99u64;
@@ -359,7 +344,9 @@ mod tests {
             let x: Vec<(f64, f64)> = (0..r).map(|_| (rnd(), rnd())).collect();
             for dir in [1.0, -1.0] {
                 let got = dft(&mut Host { dir }, &x);
-                let want = naive(&x, dir);
+                // The host f64 FFT (itself checked against a naive DFT in plan.rs).
+                let mut want = x.clone();
+                crate::fft::plan::host_fft(&mut want, dir < 0.0);
                 for (g, w) in got.iter().zip(&want) {
                     assert!(
                         (g.0 - w.0).abs() < 1e-12 && (g.1 - w.1).abs() < 1e-12,
