@@ -261,27 +261,20 @@ pub struct AmpBuffers<'a> {
     pub attenuate: bool,
 }
 
-/// The buffers a first pass with phase, Butterworth update and amplification uses.
+/// The buffers a first pass with phase, Butterworth update and amplification uses: those of
+/// [`AmpBuffers`] (its `dphi` is written here, not read) plus the filter's.
 #[derive(Clone, Copy, Debug)]
 pub struct PhaseAmpBuffers<'a> {
-    /// Band coefficients of the current frame, complex.
-    pub coef: &'a GpuBuffer,
-    /// Reference frame's coefficients.
-    pub refc: &'a GpuBuffer,
+    /// Coefficients, reference, filtered phase (written), `AmpParams` (coefficient count, α).
+    pub amp: AmpBuffers<'a>,
     /// Butterworth state (layout of `shaders/common/state_f32.wgsl` or `state_f16.wgsl`).
     pub state: &'a GpuBuffer,
     /// Biquad sections, 5 f32 each.
     pub sos: &'a GpuBuffer,
-    /// Filtered phase (written), f32 per coefficient.
-    pub dphi: &'a GpuBuffer,
-    /// `AmpParams` uniform (coefficient count, α).
-    pub params: &'a GpuBuffer,
     /// Biquad sections.
     pub nsec: u32,
     /// State stored as binary16 pairs.
     pub f16_state: bool,
-    /// Attenuate other motion.
-    pub attenuate: bool,
 }
 
 /// What the collapse's first pass loads instead of already amplified bands.
@@ -831,7 +824,7 @@ impl FftEngine {
         let mut input: &GpuBuffer = match fuse {
             Fuse::Load(b) => b.full,
             Fuse::Amplify(Amplified::Filtered(a)) => a.coef,
-            Fuse::Amplify(Amplified::Streaming(a)) => a.coef,
+            Fuse::Amplify(Amplified::Streaming(a)) => a.amp.coef,
             _ => data,
         };
         for (i, p) in passes.iter().enumerate() {
@@ -845,7 +838,7 @@ impl FftEngine {
                             attenuate: a.attenuate,
                         },
                         (0, Fuse::Amplify(Amplified::Streaming(a))) => PassIo::PhaseAmplifyLoad {
-                            attenuate: a.attenuate,
+                            attenuate: a.amp.attenuate,
                             nsec: a.nsec,
                             f16_state: a.f16_state,
                         },
@@ -871,10 +864,10 @@ impl FftEngine {
                 (PassIo::Plain, _) | (_, Fuse::None) => Vec::new(),
                 (_, Fuse::Amplify(Amplified::Streaming(a))) => vec![
                     (a.sos, Access::Read),
-                    (a.refc, Access::Read),
-                    (a.params, Access::Uniform),
+                    (a.amp.refc, Access::Read),
+                    (a.amp.params, Access::Uniform),
                     (a.state, Access::ReadWrite),
-                    (a.dphi, Access::ReadWrite),
+                    (a.amp.dphi, Access::ReadWrite),
                 ],
                 (_, Fuse::Amplify(Amplified::Filtered(a))) => vec![
                     (a.dphi, Access::Read),

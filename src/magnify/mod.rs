@@ -563,26 +563,23 @@ impl Magnifier {
                         (&ap).into(),
                     ],
                 )?);
+                let amp = AmpBuffers {
+                    coef,
+                    dphi: &dphi,
+                    refc: &refc,
+                    params: &ap,
+                    attenuate: params.attenuate,
+                };
                 let amplified = if streaming_fusion {
                     Amplified::Streaming(PhaseAmpBuffers {
-                        coef,
-                        refc: &refc,
+                        amp,
                         state: &keep[0],
                         sos: &sos_buf,
-                        dphi: &dphi,
-                        params: &ap,
                         nsec: nsec as u32,
                         f16_state,
-                        attenuate: params.attenuate,
                     })
                 } else {
-                    Amplified::Filtered(AmpBuffers {
-                        coef,
-                        dphi: &dphi,
-                        refc: &refc,
-                        params: &ap,
-                        attenuate: params.attenuate,
-                    })
+                    Amplified::Filtered(amp)
                 };
                 amp_ffts.push(pyr.bind_amplified_collapse(gpu, fft, l, amplified)?);
                 keep.push(ap);
