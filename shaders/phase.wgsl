@@ -21,7 +21,7 @@ struct PhaseParams {
 @group(0) @binding(0) var<storage, read> coef: array<vec2<f32>>;
 @group(0) @binding(1) var<storage, read> refc: array<vec2<f32>>;
 @group(0) @binding(3) var<storage, read_write> dphi: array<f32>;
-@group(0) @binding(4) var<storage, read> sos: array<f32>;
+@group(0) @binding(4) var<uniform> sos: array<vec4<f32>, 2u * NSEC + 2u>;
 @group(0) @binding(5) var<storage, read> bintw: array<vec2<f32>>;
 @group(0) @binding(6) var<uniform> pp: PhaseParams;
 

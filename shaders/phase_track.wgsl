@@ -30,10 +30,6 @@ struct TrackParams {
 const PI: f32 = 3.14159265358979;
 var<workgroup> red: array<array<f32, 5>, WG>;
 
-fn carg(a: vec2<f32>) -> f32 {
-    return atan2(a.y, a.x);
-}
-
 fn wrap(x: f32) -> f32 {
     return x - 2.0 * PI * round(x / (2.0 * PI));
 }

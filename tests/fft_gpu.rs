@@ -79,11 +79,28 @@ fn poison(g: &Gpu, bytes: usize) -> GpuBuffer {
     buf
 }
 
+/// Global passes with twiddles in uniforms (the CPU-adapter default) and in storage (the GPU
+/// default), and workgroup-memory transforms.
+fn engines() -> [(Execution, FftEngine); 3] {
+    let e = |x| FftEngine::with_execution(x, x);
+    [
+        (
+            Execution::Passes,
+            e(Execution::Passes).with_uniform_twiddles(true),
+        ),
+        (
+            Execution::Passes,
+            e(Execution::Passes).with_uniform_twiddles(false),
+        ),
+        (Execution::Workgroup, e(Execution::Workgroup)),
+    ]
+}
+
 #[test]
 fn rows_1d_all_sizes() {
     let Some(g) = gpu() else { return };
-    for exec in [Execution::Passes, Execution::Workgroup] {
-        rows_1d(g, &FftEngine::with_execution(exec, exec), exec);
+    for (exec, eng) in engines() {
+        rows_1d(g, &eng, exec);
     }
 }
 
@@ -107,8 +124,8 @@ fn rows_1d(g: &Gpu, eng: &FftEngine, exec: Execution) {
 #[test]
 fn two_d_sizes() {
     let Some(g) = gpu() else { return };
-    for exec in [Execution::Passes, Execution::Workgroup] {
-        two_d(g, &FftEngine::with_execution(exec, exec), exec);
+    for (exec, eng) in engines() {
+        two_d(g, &eng, exec);
     }
 }
 

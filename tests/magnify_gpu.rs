@@ -42,13 +42,19 @@ fn psnr(a: &[f32], b: &[f64]) -> f64 {
     10.0 * (1.0 / mse).log10()
 }
 
+/// An engine with `exec` for rows and columns; global passes read their twiddles from uniforms
+/// as on CPU adapters (where these tests run).
+fn engine(exec: Execution) -> FftEngine {
+    FftEngine::with_execution(exec, exec).with_uniform_twiddles(exec == Execution::Passes)
+}
+
 /// Both FFT executions: global passes (band crop/multiply and accumulate fused into the first
 /// and last passes) and workgroup-memory transforms (separate band dispatches, as on GPUs).
 #[test]
 fn alpha_zero_round_trip_matches_cpu() {
     let Some(g) = gpu() else { return };
     for exec in [Execution::Passes, Execution::Workgroup] {
-        alpha_zero_round_trip(g, &FftEngine::with_execution(exec, exec), exec);
+        alpha_zero_round_trip(g, &engine(exec), exec);
     }
 }
 
@@ -115,8 +121,7 @@ fn gpu_clip(
 #[test]
 fn whole_method_matches_cpu_reference() {
     let Some(g) = gpu() else { return };
-    let engines =
-        [Execution::Passes, Execution::Workgroup].map(|e| (e, FftEngine::with_execution(e, e)));
+    let engines = [Execution::Passes, Execution::Workgroup].map(|e| (e, engine(e)));
     let (h, w, t_len, fs) = (96, 160, 64, 64.0);
     let frames = moving_clip(h, w, t_len, fs, 5.0, 0.3);
     let cases: Vec<(&str, Pyramid, CpuTemporal, f64, bool, usize)> = vec![
@@ -321,7 +326,7 @@ fn fused_and_separate_dispatches_agree() {
     let Some(g) = gpu() else { return };
     let (h, w, t_len, fs) = (64, 96, 24, 64.0);
     let frames = moving_clip(h, w, t_len, fs, 5.0, 0.3);
-    let fused = FftEngine::with_execution(Execution::Passes, Execution::Passes);
+    let fused = engine(Execution::Passes);
     let separate = FftEngine::with_execution(Execution::Workgroup, Execution::Workgroup);
     let run = |fft: &FftEngine, p: &MagnifyParams| -> Vec<Vec<f32>> {
         let mut mag = Magnifier::new(g, fft, h, w, p, t_len).unwrap();

@@ -16,13 +16,16 @@ fn fft_shaders_validate() {
             for jfast in [true, false] {
                 let src = pass_source(radix * 4, radix, 4, dir, jfast);
                 validate(&format!("fft_pass r={radix}"), &src).unwrap_or_else(|e| panic!("{e}"));
-                let shape = PassShape {
-                    one_group: true,
-                    fast_div: true,
-                };
-                let src = pass_source_io(radix * 4, radix, 4, dir, jfast, PassIo::Plain, shape);
-                validate(&format!("fft_pass r={radix} {shape:?}"), &src)
-                    .unwrap_or_else(|e| panic!("{e}"));
+                for uniform_twiddles in [false, true] {
+                    let shape = PassShape {
+                        one_group: true,
+                        fast_div: true,
+                        uniform_twiddles,
+                    };
+                    let src = pass_source_io(radix * 4, radix, 4, dir, jfast, PassIo::Plain, shape);
+                    validate(&format!("fft_pass r={radix} {shape:?}"), &src)
+                        .unwrap_or_else(|e| panic!("{e}"));
+                }
             }
             // Band I/O fused into the first (load, rows) and last (accumulate, columns) pass.
             let mut ios = vec![
@@ -50,6 +53,7 @@ fn fft_shaders_validate() {
                     let shape = PassShape {
                         one_group,
                         fast_div,
+                        uniform_twiddles: ns > 1,
                     };
                     let src = pass_source_io(radix * 4, radix, ns, dir, jfast, io, shape);
                     validate(&format!("fft_pass r={radix} {io:?}"), &src)

@@ -262,14 +262,16 @@ pub struct AmpBuffers<'a> {
 }
 
 /// The buffers a first pass with phase, Butterworth update and amplification uses: those of
-/// [`AmpBuffers`] (its `dphi` is written here, not read) plus the filter's.
+/// [`AmpBuffers`] (its `dphi` is neither read nor written: the filtered phase stays in
+/// registers) plus the filter's.
 #[derive(Clone, Copy, Debug)]
 pub struct PhaseAmpBuffers<'a> {
-    /// Coefficients, reference, filtered phase (written), `AmpParams` (coefficient count, α).
+    /// Coefficients, reference, `AmpParams` (coefficient count, α); `dphi` unused.
     pub amp: AmpBuffers<'a>,
     /// Butterworth state (layout of `shaders/common/state_f32.wgsl` or `state_f16.wgsl`).
     pub state: &'a GpuBuffer,
-    /// Biquad sections, 5 f32 each.
+    /// Biquad sections as a uniform: (b0, b1, b2, a1), (a2, 0, 0, 0) per section, then two
+    /// vec4 of padding (`shaders/common/phase_fn.wgsl`).
     pub sos: &'a GpuBuffer,
     /// Biquad sections.
     pub nsec: u32,
@@ -302,6 +304,9 @@ pub struct FftEngine {
     rows: Execution,
     columns: Execution,
     max_radix: usize,
+    /// Global passes read their twiddles from a uniform where it fits (CPU adapters: llvmpipe
+    /// gathers uniforms in SIMD; a GPU's constant cache would serialise the divergent reads).
+    uniform_twiddles: bool,
 }
 
 impl std::fmt::Debug for FftEngine {
@@ -331,7 +336,7 @@ pub enum PassIo {
         attenuate: bool,
     },
     /// Read `src` as band coefficients, compute the phase difference to the reference, run
-    /// the Butterworth update (state and filtered phase written back) and load the amplified
+    /// the Butterworth update (state written back) and load the amplified
     /// coefficient (`shaders/fft_phase_io.wgsl`).
     PhaseAmplifyLoad {
         /// Attenuate other motion.
@@ -365,6 +370,10 @@ pub struct PassShape {
     /// The dispatch has fewer than 2^24 invocations: the flat index is split with an f32
     /// reciprocal instead of an integer division.
     pub fast_div: bool,
+    /// The pass's own twiddles (`NS·(RADIX−1)` of them, from index 0) are a uniform
+    /// `array<vec4<f32>>` (cos, sin, 0, 0) instead of a storage slice at `lay.tw_off`: llvmpipe
+    /// gathers uniforms in SIMD but loads storage lane by lane (≈ 3 ns per load there).
+    pub uniform_twiddles: bool,
 }
 
 /// [`pass_source`] with band I/O fused into the loads or stores.
@@ -459,6 +468,17 @@ pub fn pass_source_io(
         "lay.batch"
     };
     kernel = kernel.replace("PASS_BATCH", batch);
+    if shape.uniform_twiddles {
+        kernel = kernel
+            .replace(
+                "var<storage, read> tw: array<vec2<f32>>;",
+                &format!(
+                    "var<uniform> tw: array<vec4<f32>, {}>;",
+                    (ns * (radix - 1)).max(1)
+                ),
+            )
+            .replace("let tb = lay.tw_off + k", "let tb = k");
+    }
     let mut parts = vec![shaders::COMPLEX, shaders::FFT_PARAMS];
     let mut consts = vec![
         Const::U32("N", n as u32),
@@ -561,8 +581,9 @@ impl FftEngine {
             Execution::from_env("PHASEMAG_FFT_ROWS", default),
             Execution::from_env("PHASEMAG_FFT_COLUMNS", default),
         );
-        if gpu.class() == AdapterClass::Gpu {
-            e.max_radix = GPU_PASS_MAX_RADIX;
+        match gpu.class() {
+            AdapterClass::Gpu => e.max_radix = GPU_PASS_MAX_RADIX,
+            AdapterClass::Cpu => e.uniform_twiddles = true,
         }
         e
     }
@@ -577,7 +598,15 @@ impl FftEngine {
             rows,
             columns,
             max_radix: PASS_MAX_RADIX,
+            uniform_twiddles: false,
         }
+    }
+
+    /// The same engine with global-pass twiddles in uniforms (`true`, the CPU-adapter default
+    /// of [`FftEngine::new`]) or in a storage buffer (`false`).
+    pub fn with_uniform_twiddles(mut self, on: bool) -> FftEngine {
+        self.uniform_twiddles = on;
+        self
     }
 
     /// The plan cache.
@@ -812,6 +841,19 @@ impl FftEngine {
         let regrouped = codegen::pass_radices(n, self.max_radix).map(|r| Stockham::new(&r));
         let plan = regrouped.as_ref().unwrap_or(plan);
         let tw = gpu.buffer_from("fft twiddles", &plan.twiddles)?;
+        // Twiddles of one pass as a uniform (cos, sin, 0, 0) array, where it fits.
+        let uniform_tw = |p: &super::plan::Pass| -> Result<Option<GpuBuffer>> {
+            let len = p.ns * p.radix.saturating_sub(1);
+            if !self.uniform_twiddles || p.ns <= 1 || (len * 16) as u64 > gpu.max_uniform_binding()
+            {
+                return Ok(None);
+            }
+            let v: Vec<[f32; 4]> = plan.twiddles[p.tw_offset..p.tw_offset + len]
+                .iter()
+                .map(|w| [w[0], w[1], 0.0, 0.0])
+                .collect();
+            Ok(Some(gpu.buffer_from("fft pass twiddles", &v)?))
+        };
         let mut passes = plan.passes.clone();
         if matches!(fuse, Fuse::None) && passes.len() % 2 == 1 {
             passes.push(super::plan::Pass {
@@ -863,11 +905,10 @@ impl FftEngine {
             let extra: Vec<(&GpuBuffer, Access)> = match (io, fuse) {
                 (PassIo::Plain, _) | (_, Fuse::None) => Vec::new(),
                 (_, Fuse::Amplify(Amplified::Streaming(a))) => vec![
-                    (a.sos, Access::Read),
+                    (a.sos, Access::Uniform),
                     (a.amp.refc, Access::Read),
                     (a.amp.params, Access::Uniform),
                     (a.state, Access::ReadWrite),
-                    (a.amp.dphi, Access::ReadWrite),
                 ],
                 (_, Fuse::Amplify(Amplified::Filtered(a))) => vec![
                     (a.dphi, Access::Read),
@@ -891,10 +932,15 @@ impl FftEngine {
                 layout.batch
             };
             let threads = (transforms * (n / p.radix)) as u64;
+            let pass_tw = uniform_tw(p)?;
             let shape = PassShape {
                 one_group: layout.batch <= layout.bg,
                 fast_div: threads < (1 << 24),
+                uniform_twiddles: pass_tw.is_some(),
             };
+            if shape.uniform_twiddles {
+                acc[2] = Access::Uniform;
+            }
             let k = self.kernel(
                 gpu,
                 &format!("fft pass n={n} r={} {io:?}", p.radix),
@@ -908,15 +954,18 @@ impl FftEngine {
             l.scale = if last { scale } else { 1.0 };
             l.inv_batch = 1.0 / transforms.max(1) as f32;
             let ub = gpu.buffer_from("fft layout", &[l])?;
+            let tw_bound = pass_tw.as_ref().unwrap_or(&tw);
             let mut slices: Vec<crate::gpu::Slice<'_>> =
-                vec![input.into(), output.into(), (&tw).into(), (&ub).into()];
+                vec![input.into(), output.into(), tw_bound.into(), (&ub).into()];
             slices.extend(extra.iter().map(|(b, _)| crate::gpu::Slice::from(*b)));
             let bindings = gpu.bind(&k, slices)?;
+            let mut owned = vec![ub, tw.clone(), scratch.clone()];
+            owned.extend(pass_tw);
             steps.push(Step {
                 kernel: k,
                 bindings,
                 groups,
-                _owned: vec![ub, tw.clone(), scratch.clone()],
+                _owned: owned,
             });
             input = output;
         }

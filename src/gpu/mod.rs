@@ -435,6 +435,11 @@ impl Gpu {
         self.limits.max_storage_buffer_binding_size
     }
 
+    /// Largest uniform binding, bytes.
+    pub fn max_uniform_binding(&self) -> u64 {
+        self.limits.max_uniform_buffer_binding_size
+    }
+
     /// Largest buffer, bytes.
     pub fn max_buffer(&self) -> u64 {
         self.limits.max_buffer_size

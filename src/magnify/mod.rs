@@ -205,7 +205,6 @@ pub struct MemoryEstimate {
 struct LevelState {
     shape: LevelShape,
     refc: GpuBuffer,
-    dphi: GpuBuffer,
     phase_bind: Bindings,
     phase_groups: [u32; 3],
     amp_binds: Vec<Bindings>,
@@ -262,6 +261,19 @@ impl std::fmt::Debug for Magnifier {
             .field("pyramid", &self.pyr)
             .finish()
     }
+}
+
+/// The biquad sections as the phase kernels' uniform `sos`: section s is (b0, b1, b2, a1) at
+/// 2s and (a2, 0, 0, 0) at 2s + 1, then two vec4 of padding (so the ideal filter, with no
+/// sections, still binds a non-empty array).
+fn sos_uniform(bw: &Butterworth) -> Vec<[f32; 4]> {
+    let mut sos = Vec::new();
+    for s in &bw.sections {
+        sos.push([s.b0, s.b1, s.b2, s.a1].map(|v| v as f32));
+        sos.push([s.a2 as f32, 0.0, 0.0, 0.0]);
+    }
+    sos.extend([[0.0; 4]; 2]);
+    sos
 }
 
 fn gaussian_weights(sigma: f64) -> (usize, Vec<f32>) {
@@ -379,18 +391,14 @@ impl Magnifier {
         let (nsec, sos, bins) = match params.temporal {
             Temporal::Butterworth { order } => {
                 let bw = Butterworth::bandpass(order, params.fps, params.band.0, params.band.1)?;
-                let mut sos = Vec::new();
-                for s in &bw.sections {
-                    sos.extend([s.b0, s.b1, s.b2, s.a1, s.a2].map(|v| v as f32));
-                }
-                (bw.sections.len(), sos, Vec::new())
+                (bw.sections.len(), sos_uniform(&bw), Vec::new())
             }
             Temporal::Ideal => {
                 let all = ideal_kept_bins(clip_len, params.fps, params.band.0, params.band.1)?;
                 // The mask is symmetric; keep the positive bins (0 < j < T/2) and synthesise
                 // with 2·Re. The band excludes DC and Nyquist by validation.
                 let bins: Vec<usize> = all.into_iter().filter(|&j| 2 * j < clip_len).collect();
-                (0, vec![0.0f32], bins)
+                (0, vec![[0.0f32; 4]; 2], bins)
             }
         };
         let nbins = bins.len().max(1);
@@ -407,7 +415,7 @@ impl Magnifier {
             Access::Read,
             Access::ReadWrite,
             Access::ReadWrite,
-            Access::Read,
+            Access::Uniform,
             Access::Read,
             Access::Uniform,
         ];
@@ -617,10 +625,10 @@ impl Magnifier {
                 None => None,
             };
             collapse_ffts.push(amp_ffts);
+            keep.push(dphi);
             levels.push(LevelState {
                 shape,
                 refc,
-                dphi,
                 phase_bind,
                 phase_groups,
                 amp_binds,
@@ -993,12 +1001,6 @@ impl Magnifier {
     pub fn read_coefficients(&self, gpu: &Gpu, l: usize) -> Result<Vec<[f32; 2]>> {
         let n = self.levels[l].shape.coefficients();
         gpu.read(self.pyr.coefficients(l), 0, n)
-    }
-
-    /// Read back level `l`'s filtered phase of the last pushed frame.
-    pub fn read_filtered_phase(&self, gpu: &Gpu, l: usize) -> Result<Vec<f32>> {
-        let n = self.levels[l].shape.coefficients();
-        gpu.read(&self.levels[l].dphi, 0, n)
     }
 
     /// Frames pushed so far.
