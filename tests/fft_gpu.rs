@@ -79,19 +79,19 @@ fn poison(g: &Gpu, bytes: usize) -> GpuBuffer {
     buf
 }
 
-/// Global passes with twiddles in uniforms (the CPU-adapter default) and in storage (the GPU
-/// default), and workgroup-memory transforms.
+/// Global passes as on CPU adapters (twiddles in uniforms, column passes two columns per
+/// invocation) and as on GPUs (storage twiddles, one column each), and workgroup-memory
+/// transforms.
 fn engines() -> [(Execution, FftEngine); 3] {
     let e = |x| FftEngine::with_execution(x, x);
     [
         (
             Execution::Passes,
-            e(Execution::Passes).with_uniform_twiddles(true),
+            e(Execution::Passes)
+                .with_uniform_twiddles(true)
+                .with_paired_passes(true),
         ),
-        (
-            Execution::Passes,
-            e(Execution::Passes).with_uniform_twiddles(false),
-        ),
+        (Execution::Passes, e(Execution::Passes)),
         (Execution::Workgroup, e(Execution::Workgroup)),
     ]
 }

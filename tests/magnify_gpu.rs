@@ -42,10 +42,13 @@ fn psnr(a: &[f32], b: &[f64]) -> f64 {
     10.0 * (1.0 / mse).log10()
 }
 
-/// An engine with `exec` for rows and columns; global passes read their twiddles from uniforms
-/// as on CPU adapters (where these tests run).
+/// An engine with `exec` for rows and columns; global passes tuned as on CPU adapters (where
+/// these tests run): twiddles in uniforms, two columns or butterflies per invocation.
 fn engine(exec: Execution) -> FftEngine {
-    FftEngine::with_execution(exec, exec).with_uniform_twiddles(exec == Execution::Passes)
+    let cpu = exec == Execution::Passes;
+    FftEngine::with_execution(exec, exec)
+        .with_uniform_twiddles(cpu)
+        .with_paired_passes(cpu)
 }
 
 /// Both FFT executions: global passes (band crop/multiply and accumulate fused into the first

@@ -16,11 +16,12 @@ fn fft_shaders_validate() {
             for jfast in [true, false] {
                 let src = pass_source(radix * 4, radix, 4, dir, jfast);
                 validate(&format!("fft_pass r={radix}"), &src).unwrap_or_else(|e| panic!("{e}"));
-                for uniform_twiddles in [false, true] {
+                for (uniform_twiddles, pair) in [(false, false), (true, false), (true, true)] {
                     let shape = PassShape {
                         one_group: true,
                         fast_div: true,
                         uniform_twiddles,
+                        pair,
                     };
                     let src = pass_source_io(radix * 4, radix, 4, dir, jfast, PassIo::Plain, shape);
                     validate(&format!("fft_pass r={radix} {shape:?}"), &src)
@@ -54,6 +55,7 @@ fn fft_shaders_validate() {
                         one_group,
                         fast_div,
                         uniform_twiddles: ns > 1,
+                        pair: false,
                     };
                     let src = pass_source_io(radix * 4, radix, ns, dir, jfast, io, shape);
                     validate(&format!("fft_pass r={radix} {io:?}"), &src)

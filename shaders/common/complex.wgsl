@@ -41,3 +41,13 @@ fn carg(a: vec2<f32>) -> f32 {
     r = select(r, 3.14159265 - r, a.x < 0.0);
     return select(r, -r, a.y < 0.0);
 }
+
+// Two complex numbers (re, im, re', im') times the same b.
+fn cmul_pair(a: vec4<f32>, b: vec2<f32>) -> vec4<f32> {
+    return a * b.x + a.yxwz * (b.y * vec4<f32>(-1.0, 1.0, -1.0, 1.0));
+}
+
+// Two complex numbers (re, im, re', im') times b and b' respectively.
+fn cmul_pair2(a: vec4<f32>, b: vec2<f32>, b2: vec2<f32>) -> vec4<f32> {
+    return vec4<f32>(cmul(a.xy, b), cmul(a.zw, b2));
+}

@@ -31,11 +31,13 @@ trait Ops {
     fn lin(&mut self, base: Option<&Self::V>, terms: &[(f64, Self::V)]) -> Self::V;
 }
 
-/// Emits `let` bindings into a WGSL function body.
+/// Emits `let` bindings into a WGSL function body. With `pair`, every value is a `vec4<f32>`
+/// holding the same element of two transforms, `(re, im, re', im')`.
 struct Wgsl {
     code: String,
     next: usize,
     dir: f64,
+    pair: bool,
 }
 
 fn lit(x: f64) -> String {
@@ -71,17 +73,24 @@ impl Ops for Wgsl {
         self.bind(format!("-{a}"))
     }
     fn rot(&mut self, a: &String) -> String {
-        if self.dir > 0.0 {
-            self.bind(format!("vec2<f32>({a}.y, -{a}.x)"))
-        } else {
-            self.bind(format!("vec2<f32>(-{a}.y, {a}.x)"))
+        match (self.pair, self.dir > 0.0) {
+            (false, true) => self.bind(format!("vec2<f32>({a}.y, -{a}.x)")),
+            (false, false) => self.bind(format!("vec2<f32>(-{a}.y, {a}.x)")),
+            (true, true) => self.bind(format!("vec4<f32>({a}.y, -{a}.x, {a}.w, -{a}.z)")),
+            (true, false) => self.bind(format!("vec4<f32>(-{a}.y, {a}.x, -{a}.w, {a}.z)")),
         }
     }
     fn cmul(&mut self, a: &String, c: f64, s: f64) -> String {
         let (c, s) = (lit(c), lit(s));
-        self.bind(format!(
-            "vec2<f32>({a}.x * {c} - {a}.y * {s}, {a}.x * {s} + {a}.y * {c})"
-        ))
+        if self.pair {
+            self.bind(format!(
+                "{a} * {c} + {a}.yxwz * ({s} * vec4<f32>(-1.0, 1.0, -1.0, 1.0))"
+            ))
+        } else {
+            self.bind(format!(
+                "vec2<f32>({a}.x * {c} - {a}.y * {s}, {a}.x * {s} + {a}.y * {c})"
+            ))
+        }
     }
     fn lin(&mut self, base: Option<&String>, terms: &[(f64, String)]) -> String {
         let mut e = base.cloned().unwrap_or_default();
@@ -263,6 +272,12 @@ pub fn supported(r: usize) -> bool {
 /// WGSL statements computing the `radix`-point DFT of `inputs` (WGSL expressions of type
 /// `vec2<f32>`), returning the statements and the output expressions in order.
 pub fn dft_code(inputs: &[String], dir: Direction) -> (String, Vec<String>) {
+    dft_code_lanes(inputs, dir, false)
+}
+
+/// [`dft_code`], or with `pair` the DFTs of two transforms at once on `vec4<f32>` inputs
+/// `(re, im, re', im')` (the same recipe applied to both).
+pub fn dft_code_lanes(inputs: &[String], dir: Direction, pair: bool) -> (String, Vec<String>) {
     assert!(
         supported(inputs.len()),
         "radix {} not generated",
@@ -272,6 +287,7 @@ pub fn dft_code(inputs: &[String], dir: Direction) -> (String, Vec<String>) {
         code: String::new(),
         next: 0,
         dir: dir.sign() as f64,
+        pair,
     };
     let out = dft(&mut g, inputs);
     (g.code, out)

@@ -114,6 +114,28 @@ impl Strided {
             + 1
     }
 
+    /// The same transforms taken two neighbours at a time, in units of `vec4` pairs of
+    /// elements (see [`PassShape::pair`]); `None` unless neighbouring transforms are adjacent
+    /// (`bs0 = 1`), in even numbers, and every stride and the offset are even.
+    pub fn paired(&self) -> Option<Strided> {
+        let even = |v: usize| v % 2 == 0;
+        (self.bs0 == 1
+            && even(self.es)
+            && even(self.bg)
+            && even(self.batch)
+            && even(self.bs1)
+            && even(self.offset))
+        .then_some(Strided {
+            n: self.n,
+            batch: self.batch / 2,
+            es: self.es / 2,
+            bg: self.bg / 2,
+            bs0: 1,
+            bs1: self.bs1 / 2,
+            offset: self.offset / 2,
+        })
+    }
+
     fn layout(&self) -> FftLayout {
         FftLayout {
             batch: self.batch as u32,
@@ -307,6 +329,9 @@ pub struct FftEngine {
     /// Global passes read their twiddles from a uniform where it fits (CPU adapters: llvmpipe
     /// gathers uniforms in SIMD; a GPU's constant cache would serialise the divergent reads).
     uniform_twiddles: bool,
+    /// Plain strided (column) passes take two neighbouring columns per invocation
+    /// ([`PassShape::pair`]) where the layout allows (CPU adapters).
+    paired_passes: bool,
 }
 
 impl std::fmt::Debug for FftEngine {
@@ -374,6 +399,12 @@ pub struct PassShape {
     /// `array<vec4<f32>>` (cos, sin, 0, 0) instead of a storage slice at `lay.tw_off`: llvmpipe
     /// gathers uniforms in SIMD but loads storage lane by lane (≈ 3 ns per load there).
     pub uniform_twiddles: bool,
+    /// Two of everything per invocation as `vec4<f32>` (re, im, re', im'), plain I/O only
+    /// (llvmpipe pays per load and store, not per byte: 16 bytes cost ≈ 1.3× 8). Strided
+    /// passes: two neighbouring transforms, the layout given in units of such pairs. Contiguous
+    /// (`jfast`) passes: butterflies j and j + 1 of one transform, which needs `N / RADIX` and
+    /// `NS` even and an even start (layout in elements, as unpaired).
+    pub pair: bool,
 }
 
 /// [`pass_source`] with band I/O fused into the loads or stores.
@@ -400,9 +431,24 @@ pub fn pass_source_io(
             "    let row_off = band_row(bp, q % bp.hb) * bp.full_w;\n"
         });
     }
+    assert!(
+        !shape.pair || io == PassIo::Plain,
+        "paired transforms have plain I/O only"
+    );
+    let pair_rows = shape.pair && jfast;
+    assert!(
+        !pair_rows || ((n / radix) % 2 == 0 && ns % 2 == 0),
+        "paired butterflies need N / RADIX and NS even"
+    );
+    let cmul_tw = if shape.pair { "cmul_pair" } else { "cmul" };
     let mut xs = Vec::with_capacity(radix);
     for r in 0..radix {
-        let e = format!("base + (j + {r}u * NB) * lay.es");
+        let e = if pair_rows {
+            // Elements j and j + 1 (j even, start even): one vec4.
+            format!("(base + j + {r}u * NB) >> 1u")
+        } else {
+            format!("base + (j + {r}u * NB) * lay.es")
+        };
         let load = match io {
             PassIo::BandLoad => format!("band_load({e}, row_off, j + {r}u * NB)"),
             PassIo::AmplifyLoad { .. } => format!("amplify_load({e})"),
@@ -410,9 +456,17 @@ pub fn pass_source_io(
             _ => format!("src[{e}]"),
         };
         body.push_str(&format!("{ind}let x{r} = {load};\n"));
-        if ns > 1 && r > 0 {
+        if ns > 1 && r > 0 && pair_rows {
+            // Butterfly j + 1 has k + 1: its twiddles follow k's.
             body.push_str(&format!(
-                "{ind}let w{r} = tw[tb + {}u];\n{ind}let xt{r} = cmul(x{r}, vec2<f32>(w{r}.x, DIR * w{r}.y));\n",
+                "{ind}let w{r} = tw[tb + {m}u];\n{ind}let v{r} = tw[tb + {}u];\n{ind}let xt{r} = cmul_pair2(x{r}, vec2<f32>(w{r}.x, DIR * w{r}.y), vec2<f32>(v{r}.x, DIR * v{r}.y));\n",
+                radix - 1 + r - 1,
+                m = r - 1
+            ));
+            xs.push(format!("xt{r}"));
+        } else if ns > 1 && r > 0 {
+            body.push_str(&format!(
+                "{ind}let w{r} = tw[tb + {}u];\n{ind}let xt{r} = {cmul_tw}(x{r}, vec2<f32>(w{r}.x, DIR * w{r}.y));\n",
                 r - 1
             ));
             xs.push(format!("xt{r}"));
@@ -420,7 +474,7 @@ pub fn pass_source_io(
             xs.push(format!("x{r}"));
         }
     }
-    let (code, out) = codegen::dft_code(&xs, dir);
+    let (code, out) = codegen::dft_code_lanes(&xs, dir, shape.pair);
     if io == PassIo::BandAccumulate {
         for line in code.lines() {
             body.push_str("    ");
@@ -455,9 +509,16 @@ pub fn pass_source_io(
         shaders::FFT_PASS.replace("    //@BUTTERFLY\n", &main)
     } else {
         for (r, y) in out.iter().enumerate() {
-            body.push_str(&format!(
-                "    dst[base + (o + {r}u * NS) * lay.es] = {y} * lay.scale;\n"
-            ));
+            if pair_rows {
+                // Outputs o and o + 1 (NS even keeps k and k + 1 in one group; o even).
+                body.push_str(&format!(
+                    "    dst[(base + o + {r}u * NS) >> 1u] = {y} * lay.scale;\n"
+                ));
+            } else {
+                body.push_str(&format!(
+                    "    dst[base + (o + {r}u * NS) * lay.es] = {y} * lay.scale;\n"
+                ));
+            }
         }
         shaders::FFT_PASS.replace("    //@BUTTERFLY\n", &body)
     };
@@ -468,6 +529,26 @@ pub fn pass_source_io(
         "lay.batch"
     };
     kernel = kernel.replace("PASS_BATCH", batch);
+    if pair_rows {
+        // One invocation per pair of butterflies (j even).
+        let split = "        j = flat % NB;\n        q = flat / NB;\n";
+        debug_assert!(kernel.contains(split));
+        kernel = kernel.replace(
+            split,
+            "        j = 2u * (flat % (NB / 2u));\n        q = flat / (NB / 2u);\n",
+        );
+    }
+    if shape.pair {
+        kernel = kernel
+            .replace(
+                "var<storage, read> src: array<vec2<f32>>;",
+                "var<storage, read> src: array<vec4<f32>>;",
+            )
+            .replace(
+                "var<storage, read_write> dst: array<vec2<f32>>;",
+                "var<storage, read_write> dst: array<vec4<f32>>;",
+            );
+    }
     if shape.uniform_twiddles {
         kernel = kernel
             .replace(
@@ -583,7 +664,10 @@ impl FftEngine {
         );
         match gpu.class() {
             AdapterClass::Gpu => e.max_radix = GPU_PASS_MAX_RADIX,
-            AdapterClass::Cpu => e.uniform_twiddles = true,
+            AdapterClass::Cpu => {
+                e.uniform_twiddles = true;
+                e.paired_passes = true;
+            }
         }
         e
     }
@@ -599,6 +683,7 @@ impl FftEngine {
             columns,
             max_radix: PASS_MAX_RADIX,
             uniform_twiddles: false,
+            paired_passes: false,
         }
     }
 
@@ -606,6 +691,13 @@ impl FftEngine {
     /// of [`FftEngine::new`]) or in a storage buffer (`false`).
     pub fn with_uniform_twiddles(mut self, on: bool) -> FftEngine {
         self.uniform_twiddles = on;
+        self
+    }
+
+    /// The same engine with plain column passes two columns per invocation where the layout
+    /// allows (`true`, the CPU-adapter default of [`FftEngine::new`]) or one (`false`).
+    pub fn with_paired_passes(mut self, on: bool) -> FftEngine {
+        self.paired_passes = on;
         self
     }
 
@@ -838,7 +930,14 @@ impl FftEngine {
         let n = layout.n;
         let strided = layout.es != 1;
         let scratch = self.scratch(gpu, data.size(), scratch_slot)?;
-        let regrouped = codegen::pass_radices(n, self.max_radix).map(|r| Stockham::new(&r));
+        let regrouped = codegen::pass_radices(n, self.max_radix).map(|mut r| {
+            if self.paired_passes {
+                // An even radix first makes NS even in the later passes, so contiguous
+                // passes can pair their butterflies.
+                r.sort_by_key(|x| x % 2);
+            }
+            Stockham::new(&r)
+        });
         let plan = regrouped.as_ref().unwrap_or(plan);
         let tw = gpu.buffer_from("fft twiddles", &plan.twiddles)?;
         // Twiddles of one pass as a uniform (cos, sin, 0, 0) array, where it fits.
@@ -926,17 +1025,37 @@ impl FftEngine {
                 Access::Uniform,
             ];
             acc.extend(extra.iter().map(|(_, a)| *a));
+            let even = |v: usize| v % 2 == 0;
+            let (paired, pair_rows) = if !self.paired_passes || io != PassIo::Plain {
+                (None, false)
+            } else if strided {
+                (layout.paired(), false)
+            } else {
+                let ok = even(n / p.radix)
+                    && even(p.ns)
+                    && even(layout.offset)
+                    && even(layout.bs0)
+                    && even(layout.bs1);
+                (None, ok)
+            };
+            let pass_layout = paired.unwrap_or(layout);
             let transforms = if io == PassIo::BandAccumulate {
                 layout.bg
             } else {
-                layout.batch
+                pass_layout.batch
             };
-            let threads = (transforms * (n / p.radix)) as u64;
+            let invocations_per = if pair_rows {
+                n / p.radix / 2
+            } else {
+                n / p.radix
+            };
+            let threads = (transforms * invocations_per) as u64;
             let pass_tw = uniform_tw(p)?;
             let shape = PassShape {
-                one_group: layout.batch <= layout.bg,
+                one_group: pass_layout.batch <= pass_layout.bg,
                 fast_div: threads < (1 << 24),
                 uniform_twiddles: pass_tw.is_some(),
+                pair: paired.is_some() || pair_rows,
             };
             if shape.uniform_twiddles {
                 acc[2] = Access::Uniform;
@@ -948,7 +1067,7 @@ impl FftEngine {
                 &acc,
             )?;
             let (groups, gx) = gpu.grid(threads.div_ceil(WG_X as u64))?;
-            let mut l = layout.layout();
+            let mut l = pass_layout.layout();
             l.grid_x = gx;
             l.tw_off = p.tw_offset as u32;
             l.scale = if last { scale } else { 1.0 };
