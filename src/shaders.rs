@@ -21,6 +21,8 @@ pub const BAND: &str = include_str!("../shaders/band.wgsl");
 pub const BAND_INDEX: &str = include_str!("../shaders/common/band_index.wgsl");
 /// Band load / accumulate hooks of the fused FFT passes.
 pub const FFT_BAND_IO: &str = include_str!("../shaders/fft_band_io.wgsl");
+/// [`FFT_BAND_IO`]'s load for passes that take two butterflies per invocation.
+pub const FFT_BAND_IO_PAIR: &str = include_str!("../shaders/fft_band_io_pair.wgsl");
 /// Full-frame load, residual and store around the pyramid.
 pub const FRAME: &str = include_str!("../shaders/frame.wgsl");
 /// Phase difference, Butterworth IIR, ideal-filter accumulation and synthesis.
@@ -30,6 +32,10 @@ pub const PHASE: &str = include_str!("../shaders/phase.wgsl");
 pub const STATE_F32: &str = include_str!("../shaders/common/state_f32.wgsl");
 /// Temporal-filter state packed as binary16 pairs (accessors used by [`PHASE`]).
 pub const STATE_F16: &str = include_str!("../shaders/common/state_f16.wgsl");
+/// Butterworth state in f32 read two coefficients at a time (the pair passes).
+pub const STATE_PAIR_F32: &str = include_str!("../shaders/common/state_pair_f32.wgsl");
+/// Butterworth state in binary16 read two coefficients at a time (the pair passes).
+pub const STATE_PAIR_F16: &str = include_str!("../shaders/common/state_pair_f16.wgsl");
 /// Amplification of the band-passed phase.
 pub const AMPLIFY: &str = include_str!("../shaders/amplify.wgsl");
 /// `amplified(c, r, dphi, alpha)`, shared by [`AMPLIFY`] and [`FFT_AMPLIFY_IO`].
@@ -38,8 +44,12 @@ pub const AMPLIFY_FN: &str = include_str!("../shaders/common/amplify_fn.wgsl");
 pub const PHASE_FN: &str = include_str!("../shaders/common/phase_fn.wgsl");
 /// Phase, Butterworth and amplification hook of the collapse's first fused FFT pass.
 pub const FFT_PHASE_IO: &str = include_str!("../shaders/fft_phase_io.wgsl");
+/// [`FFT_PHASE_IO`] for passes that take two butterflies per invocation.
+pub const FFT_PHASE_IO_PAIR: &str = include_str!("../shaders/fft_phase_io_pair.wgsl");
 /// Amplification hook of the collapse's first fused FFT pass.
 pub const FFT_AMPLIFY_IO: &str = include_str!("../shaders/fft_amplify_io.wgsl");
+/// [`FFT_AMPLIFY_IO`] for passes that take two butterflies per invocation.
+pub const FFT_AMPLIFY_IO_PAIR: &str = include_str!("../shaders/fft_amplify_io_pair.wgsl");
 /// Amplitude-weighted Gaussian blur of the filtered phase.
 pub const BLUR: &str = include_str!("../shaders/blur.wgsl");
 /// Phase-based displacement sums over a region of interest.
@@ -81,7 +91,8 @@ pub fn compose(consts: &[Const], parts: &[&str]) -> String {
     s
 }
 
-/// A state snippet ([`STATE_F32`] or [`STATE_F16`]) with its buffer at `binding` instead of 2.
+/// A state snippet ([`STATE_F32`], [`STATE_F16`] or their pair forms) with its buffer at
+/// `binding` instead of 2.
 pub fn state_at_binding(snippet: &str, binding: u32) -> String {
     const DECL: &str = "@group(0) @binding(2) var<storage, read_write> state";
     assert!(

@@ -51,15 +51,23 @@ fn fft_shaders_validate() {
                 for (ns, one_group, fast_div) in
                     [(1usize, false, false), (4, true, true), (4, false, true)]
                 {
-                    let shape = PassShape {
-                        one_group,
-                        fast_div,
-                        uniform_twiddles: ns > 1,
-                        pair: false,
+                    // Paired butterflies (first passes need an even radix) where allowed.
+                    let pairs: &[bool] = if jfast && (ns > 1 || radix % 2 == 0) {
+                        &[false, true]
+                    } else {
+                        &[false]
                     };
-                    let src = pass_source_io(radix * 4, radix, ns, dir, jfast, io, shape);
-                    validate(&format!("fft_pass r={radix} {io:?}"), &src)
-                        .unwrap_or_else(|e| panic!("{e}"));
+                    for &pair in pairs {
+                        let shape = PassShape {
+                            one_group,
+                            fast_div,
+                            uniform_twiddles: ns > 1,
+                            pair,
+                        };
+                        let src = pass_source_io(radix * 4, radix, ns, dir, jfast, io, shape);
+                        validate(&format!("fft_pass r={radix} {io:?} {shape:?}"), &src)
+                            .unwrap_or_else(|e| panic!("{e}"));
+                    }
                 }
             }
         }

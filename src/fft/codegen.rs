@@ -297,9 +297,31 @@ pub fn dft_code_lanes(inputs: &[String], dir: Direction, pair: bool) -> (String,
 /// `max_radix`; among splits with that many passes the one with the smallest largest radix
 /// (balanced passes). Largest radix first; `None` for other `n`.
 pub fn pass_radices(n: usize, max_radix: usize) -> Option<Vec<usize>> {
+    let mut r = fewest_passes(n, max_radix, false)?;
+    r.sort_unstable_by(|a, b| b.cmp(a));
+    Some(r)
+}
+
+/// [`pass_radices`] restricted to even radices, when that costs no extra pass: then every pass
+/// of a contiguous transform can take two butterflies per invocation
+/// (`fft::gpu::PassShape::pair`). Smallest radix first (the first pass carries the fused I/O).
+pub fn pass_radices_even(n: usize, max_radix: usize) -> Option<Vec<usize>> {
+    let passes = pass_radices(n, max_radix)?.len();
+    let mut r = fewest_passes(n, max_radix, true)?;
+    if r.len() != passes {
+        return None;
+    }
+    r.sort_unstable();
+    Some(r)
+}
+
+/// Fewest passes (then smallest largest radix) splitting `n`, radices ≤ `max_radix` and
+/// generated, even ones only with `even`; unordered.
+fn fewest_passes(n: usize, max_radix: usize, even: bool) -> Option<Vec<usize>> {
     fn best(
         n: usize,
         max_radix: usize,
+        even: bool,
         memo: &mut std::collections::HashMap<usize, Option<Vec<usize>>>,
     ) -> Option<Vec<usize>> {
         if n == 1 {
@@ -309,8 +331,10 @@ pub fn pass_radices(n: usize, max_radix: usize) -> Option<Vec<usize>> {
             return r.clone();
         }
         let mut found: Option<Vec<usize>> = None;
-        for d in (2..=max_radix.min(n)).filter(|&d| n % d == 0 && supported(d)) {
-            if let Some(mut rest) = best(n / d, max_radix, memo) {
+        for d in
+            (2..=max_radix.min(n)).filter(|&d| n % d == 0 && supported(d) && (!even || d % 2 == 0))
+        {
+            if let Some(mut rest) = best(n / d, max_radix, even, memo) {
                 rest.push(d);
                 let key = |v: &Vec<usize>| (v.len(), v.iter().copied().max().unwrap_or(0));
                 if found.as_ref().is_none_or(|f| key(&rest) < key(f)) {
@@ -324,13 +348,12 @@ pub fn pass_radices(n: usize, max_radix: usize) -> Option<Vec<usize>> {
     if !supported_factors(n) {
         return None;
     }
-    let mut r = best(
+    best(
         n,
         max_radix.min(MAX_RADIX),
+        even,
         &mut std::collections::HashMap::new(),
-    )?;
-    r.sort_unstable_by(|a, b| b.cmp(a));
-    Some(r)
+    )
 }
 
 fn supported_factors(n: usize) -> bool {

@@ -266,6 +266,8 @@ pub struct BandBuffers<'a> {
     pub filters: &'a GpuBuffer,
     /// The group's `BandParams` uniform (`shaders/common/band_index.wgsl`).
     pub params: &'a GpuBuffer,
+    /// Width of the full-frame spectrum, elements.
+    pub full_width: usize,
 }
 
 /// The buffers an amplifying first pass reads (the magnifier's, for one band group and α).
@@ -431,28 +433,30 @@ pub fn pass_source_io(
             "    let row_off = band_row(bp, q % bp.hb) * bp.full_w;\n"
         });
     }
-    assert!(
-        !shape.pair || io == PassIo::Plain,
-        "paired transforms have plain I/O only"
-    );
     let pair_rows = shape.pair && jfast;
     assert!(
-        !pair_rows || ((n / radix) % 2 == 0 && ns % 2 == 0),
-        "paired butterflies need N / RADIX and NS even"
+        !shape.pair || io == PassIo::Plain || (pair_rows && io != PassIo::BandAccumulate),
+        "paired columns have plain I/O only; paired butterflies have no accumulate"
+    );
+    assert!(
+        !pair_rows || ((n / radix) % 2 == 0 && (ns % 2 == 0 || (ns == 1 && radix % 2 == 0))),
+        "paired butterflies need N / RADIX even and NS even (or NS = 1 and RADIX even)"
     );
     let cmul_tw = if shape.pair { "cmul_pair" } else { "cmul" };
     let mut xs = Vec::with_capacity(radix);
     for r in 0..radix {
+        // Paired: elements j and j + 1 (j even, start even) as one vec4, from the even one.
         let e = if pair_rows {
-            // Elements j and j + 1 (j even, start even): one vec4.
-            format!("(base + j + {r}u * NB) >> 1u")
+            format!("base + j + {r}u * NB")
         } else {
             format!("base + (j + {r}u * NB) * lay.es")
         };
+        let p = if pair_rows { "2" } else { "" };
         let load = match io {
-            PassIo::BandLoad => format!("band_load({e}, row_off, j + {r}u * NB)"),
-            PassIo::AmplifyLoad { .. } => format!("amplify_load({e})"),
-            PassIo::PhaseAmplifyLoad { .. } => format!("phase_amplify_load({e})"),
+            PassIo::BandLoad => format!("band_load{p}({e}, row_off, j + {r}u * NB)"),
+            PassIo::AmplifyLoad { .. } => format!("amplify_load{p}({e})"),
+            PassIo::PhaseAmplifyLoad { .. } => format!("phase_amplify_load{p}({e})"),
+            _ if pair_rows => format!("src[({e}) >> 1u]"),
             _ => format!("src[{e}]"),
         };
         body.push_str(&format!("{ind}let x{r} = {load};\n"));
@@ -509,7 +513,18 @@ pub fn pass_source_io(
         shaders::FFT_PASS.replace("    //@BUTTERFLY\n", &main)
     } else {
         for (r, y) in out.iter().enumerate() {
-            if pair_rows {
+            if pair_rows && ns == 1 {
+                // Butterfly j writes o + r, butterfly j + 1 writes o + RADIX + r: outputs r and
+                // r + 1 of each are neighbours (o = j·RADIX even).
+                if r % 2 == 1 {
+                    let y0 = &out[r - 1];
+                    body.push_str(&format!(
+                        "    dst[(base + o + {}u) >> 1u] = vec4<f32>({y0}.xy, {y}.xy) * lay.scale;\n    dst[(base + o + RADIX + {}u) >> 1u] = vec4<f32>({y0}.zw, {y}.zw) * lay.scale;\n",
+                        r - 1,
+                        r - 1
+                    ));
+                }
+            } else if pair_rows {
                 // Outputs o and o + 1 (NS even keeps k and k + 1 in one group; o even).
                 body.push_str(&format!(
                     "    dst[(base + o + {r}u * NS) >> 1u] = {y} * lay.scale;\n"
@@ -574,11 +589,21 @@ pub fn pass_source_io(
     match io {
         PassIo::Plain => parts.push(&kernel),
         PassIo::BandLoad | PassIo::BandAccumulate => {
-            parts.extend([shaders::BAND_INDEX, &kernel, shaders::FFT_BAND_IO]);
+            let hook = if pair_rows {
+                shaders::FFT_BAND_IO_PAIR
+            } else {
+                shaders::FFT_BAND_IO
+            };
+            parts.extend([shaders::BAND_INDEX, &kernel, hook]);
         }
         PassIo::AmplifyLoad { attenuate } => {
             consts.push(Const::Bool("ATTENUATE", attenuate));
-            parts.extend([shaders::AMPLIFY_FN, &kernel, shaders::FFT_AMPLIFY_IO]);
+            let hook = if pair_rows {
+                shaders::FFT_AMPLIFY_IO_PAIR
+            } else {
+                shaders::FFT_AMPLIFY_IO
+            };
+            parts.extend([shaders::AMPLIFY_FN, &kernel, hook]);
         }
         PassIo::PhaseAmplifyLoad {
             attenuate,
@@ -587,12 +612,18 @@ pub fn pass_source_io(
         } => {
             consts.push(Const::Bool("ATTENUATE", attenuate));
             consts.push(Const::U32("NSEC", nsec));
-            let state = if f16_state {
-                shaders::STATE_F16
-            } else {
-                shaders::STATE_F32
+            let state = match (f16_state, pair_rows) {
+                (true, false) => shaders::STATE_F16,
+                (false, false) => shaders::STATE_F32,
+                (true, true) => shaders::STATE_PAIR_F16,
+                (false, true) => shaders::STATE_PAIR_F32,
             };
             let state = shaders::state_at_binding(state, 7);
+            let (phase_fn, hook) = if pair_rows {
+                ("", shaders::FFT_PHASE_IO_PAIR)
+            } else {
+                (shaders::PHASE_FN, shaders::FFT_PHASE_IO)
+            };
             return shaders::compose(
                 &consts,
                 &[
@@ -600,9 +631,9 @@ pub fn pass_source_io(
                     shaders::FFT_PARAMS,
                     shaders::AMPLIFY_FN,
                     &state,
-                    shaders::PHASE_FN,
+                    phase_fn,
                     &kernel,
-                    shaders::FFT_PHASE_IO,
+                    hook,
                 ],
             );
         }
@@ -930,14 +961,19 @@ impl FftEngine {
         let n = layout.n;
         let strided = layout.es != 1;
         let scratch = self.scratch(gpu, data.size(), scratch_slot)?;
-        let regrouped = codegen::pass_radices(n, self.max_radix).map(|mut r| {
-            if self.paired_passes {
-                // An even radix first makes NS even in the later passes, so contiguous
-                // passes can pair their butterflies.
-                r.sort_by_key(|x| x % 2);
-            }
-            Stockham::new(&r)
-        });
+        let radices = if self.paired_passes && !strided {
+            // Even radices let every contiguous pass pair its butterflies; otherwise an even
+            // radix first makes NS even in the later passes.
+            codegen::pass_radices_even(n, self.max_radix).or_else(|| {
+                codegen::pass_radices(n, self.max_radix).map(|mut r| {
+                    r.sort_by_key(|x| x % 2);
+                    r
+                })
+            })
+        } else {
+            codegen::pass_radices(n, self.max_radix)
+        };
+        let regrouped = radices.map(|r| Stockham::new(&r));
         let plan = regrouped.as_ref().unwrap_or(plan);
         let tw = gpu.buffer_from("fft twiddles", &plan.twiddles)?;
         // Twiddles of one pass as a uniform (cos, sin, 0, 0) array, where it fits.
@@ -1000,8 +1036,35 @@ impl FftEngine {
                 }
             };
             let jfast = !strided;
+            let even = |v: usize| v % 2 == 0;
+            let (paired, pair_rows) = if !self.paired_passes {
+                (None, false)
+            } else if strided {
+                let p = if io == PassIo::Plain {
+                    layout.paired()
+                } else {
+                    None
+                };
+                (p, false)
+            } else {
+                // Two butterflies per invocation: N / RADIX even, an even start, and NS even
+                // (or NS = 1 with an even radix, whose outputs pair within a butterfly). The
+                // fused band load also needs an even full-spectrum width.
+                let io_ok = match (io, fuse) {
+                    (PassIo::BandAccumulate, _) => false,
+                    (PassIo::BandLoad, Fuse::Load(b)) => even(b.full_width),
+                    _ => true,
+                };
+                let ok = io_ok
+                    && even(n / p.radix)
+                    && (even(p.ns) || (p.ns == 1 && even(p.radix)))
+                    && even(layout.offset)
+                    && even(layout.bs0)
+                    && even(layout.bs1);
+                (None, ok)
+            };
             // Bindings 0-3 (src, dst, twiddles, layout) and the I/O hook's own from 4 on.
-            let extra: Vec<(&GpuBuffer, Access)> = match (io, fuse) {
+            let mut extra: Vec<(&GpuBuffer, Access)> = match (io, fuse) {
                 (PassIo::Plain, _) | (_, Fuse::None) => Vec::new(),
                 (_, Fuse::Amplify(Amplified::Streaming(a))) => vec![
                     (a.sos, Access::Uniform),
@@ -1018,6 +1081,10 @@ impl FftEngine {
                     vec![(b.filters, Access::Read), (b.params, Access::Uniform)]
                 }
             };
+            if let (true, PassIo::BandLoad, Fuse::Load(b)) = (pair_rows, io, fuse) {
+                // The spectrum again, as vec2, for column pairs that straddle the wrap.
+                extra.push((b.full, Access::Read));
+            }
             let mut acc = vec![
                 Access::Read,
                 Access::ReadWrite,
@@ -1025,19 +1092,6 @@ impl FftEngine {
                 Access::Uniform,
             ];
             acc.extend(extra.iter().map(|(_, a)| *a));
-            let even = |v: usize| v % 2 == 0;
-            let (paired, pair_rows) = if !self.paired_passes || io != PassIo::Plain {
-                (None, false)
-            } else if strided {
-                (layout.paired(), false)
-            } else {
-                let ok = even(n / p.radix)
-                    && even(p.ns)
-                    && even(layout.offset)
-                    && even(layout.bs0)
-                    && even(layout.bs1);
-                (None, ok)
-            };
             let pass_layout = paired.unwrap_or(layout);
             let transforms = if io == PassIo::BandAccumulate {
                 layout.bg
@@ -1062,7 +1116,11 @@ impl FftEngine {
             }
             let k = self.kernel(
                 gpu,
-                &format!("fft pass n={n} r={} {io:?}", p.radix),
+                &format!(
+                    "fft pass n={n} r={} {io:?}{}",
+                    p.radix,
+                    if shape.pair { " paired" } else { "" }
+                ),
                 pass_source_io(n, p.radix, p.ns, dir, jfast, io, shape),
                 &acc,
             )?;

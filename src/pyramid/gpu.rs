@@ -373,6 +373,7 @@ impl GpuPyramid {
                     full: &spectrum,
                     filters: &filt,
                     params: &pe,
+                    full_width: w,
                 },
             )?;
             let fused_out = fft.bind_2d_band_accumulate(
@@ -383,6 +384,7 @@ impl GpuPyramid {
                     full: &acc,
                     filters: &filt,
                     params: &pa,
+                    full_width: w,
                 },
             )?;
             let (band_inverse, extract) = match fused_in {
@@ -559,6 +561,7 @@ impl GpuPyramid {
                 full: &self.acc,
                 filters: &lv.filt,
                 params: &lv.accumulate_params,
+                full_width: self.plan.padded_width,
             },
         )
     }
