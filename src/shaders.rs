@@ -23,6 +23,8 @@ pub const BAND_INDEX: &str = include_str!("../shaders/common/band_index.wgsl");
 pub const FFT_BAND_IO: &str = include_str!("../shaders/fft_band_io.wgsl");
 /// [`FFT_BAND_IO`]'s load for passes that take two butterflies per invocation.
 pub const FFT_BAND_IO_PAIR: &str = include_str!("../shaders/fft_band_io_pair.wgsl");
+/// [`FFT_BAND_IO`]'s accumulate for column passes that take two columns per invocation.
+pub const FFT_BAND_ACC_PAIR: &str = include_str!("../shaders/fft_band_acc_pair.wgsl");
 /// Full-frame load, residual and store around the pyramid.
 pub const FRAME: &str = include_str!("../shaders/frame.wgsl");
 /// Phase difference, Butterworth IIR, ideal-filter accumulation and synthesis.

@@ -52,11 +52,12 @@ fn fft_shaders_validate() {
                     [(1usize, false, false), (4, true, true), (4, false, true)]
                 {
                     // Paired butterflies (first passes need an even radix) where allowed.
-                    let pairs: &[bool] = if jfast && (ns > 1 || radix % 2 == 0) {
-                        &[false, true]
-                    } else {
-                        &[false]
-                    };
+                    let pairs: &[bool] =
+                        if (jfast && (ns > 1 || radix % 2 == 0)) || io == PassIo::BandAccumulate {
+                            &[false, true]
+                        } else {
+                            &[false]
+                        };
                     for &pair in pairs {
                         let shape = PassShape {
                             one_group,

@@ -435,8 +435,11 @@ pub fn pass_source_io(
     }
     let pair_rows = shape.pair && jfast;
     assert!(
-        !shape.pair || io == PassIo::Plain || (pair_rows && io != PassIo::BandAccumulate),
-        "paired columns have plain I/O only; paired butterflies have no accumulate"
+        !shape.pair
+            || io == PassIo::Plain
+            || (pair_rows && io != PassIo::BandAccumulate)
+            || (!jfast && io == PassIo::BandAccumulate),
+        "paired columns have plain I/O or accumulate; paired butterflies have no accumulate"
     );
     assert!(
         !pair_rows || ((n / radix) % 2 == 0 && (ns % 2 == 0 || (ns == 1 && radix % 2 == 0))),
@@ -492,23 +495,40 @@ pub fn pass_source_io(
         // One invocation per butterfly of one band's transform; the K bands of the level are
         // `lay.bg` transforms apart; their outputs are summed with the filter weights in
         // registers and added to the spectrum once.
+        // Paired: q is a pair of neighbouring columns, sums and outputs vec4, filters vec2.
         let mut pre = String::new();
         let mut post = String::new();
         for r in 0..radix {
-            pre.push_str(&format!("    var s{r} = vec2<f32>(0.0, 0.0);\n"));
+            pre.push_str(&if shape.pair {
+                format!("    var s{r} = vec4<f32>(0.0, 0.0, 0.0, 0.0);\n")
+            } else {
+                format!("    var s{r} = vec2<f32>(0.0, 0.0);\n")
+            });
         }
         for (r, y) in out.iter().enumerate() {
+            let f = if shape.pair {
+                format!("filt[e{r}].xxyy")
+            } else {
+                format!("filt[e{r}]")
+            };
             body.push_str(&format!(
-                "        let e{r} = base + (o + {r}u * NS) * lay.es;\n        s{r} += (2.0 * filt[e{r}]) * {y};\n"
+                "        let e{r} = base + (o + {r}u * NS) * lay.es;\n        s{r} += (2.0 * {f}) * {y};\n"
             ));
-            post.push_str(&format!(
-                "    band_accumulate(o + {r}u * NS, col, s{r} * lay.scale);\n"
-            ));
+            post.push_str(&if shape.pair {
+                format!("    band_accumulate2(o + {r}u * NS, q, s{r} * lay.scale);\n")
+            } else {
+                format!("    band_accumulate(o + {r}u * NS, col, s{r} * lay.scale);\n")
+            });
         }
         // Columns of one band: q < bg is the crop column; band b's column starts at
         // offset + b·bs1 + q·bs0.
+        let col = if shape.pair {
+            ""
+        } else {
+            "    let col = band_col(bp, q);\n"
+        };
         let main = format!(
-            "{pre}    for (var band = 0u; band < bp.k; band++) {{\n        let base = lay.offset + band * lay.bs1 + q * lay.bs0;\n{body}    }}\n    let col = band_col(bp, q);\n{post}"
+            "{pre}    for (var band = 0u; band < bp.k; band++) {{\n        let base = lay.offset + band * lay.bs1 + q * lay.bs0;\n{body}    }}\n{col}{post}"
         );
         shaders::FFT_PASS.replace("    //@BUTTERFLY\n", &main)
     } else {
@@ -554,6 +574,7 @@ pub fn pass_source_io(
         );
     }
     if shape.pair {
+        // (The accumulate's dst is the full spectrum, declared vec4 likewise.)
         kernel = kernel
             .replace(
                 "var<storage, read> src: array<vec2<f32>>;",
@@ -589,10 +610,10 @@ pub fn pass_source_io(
     match io {
         PassIo::Plain => parts.push(&kernel),
         PassIo::BandLoad | PassIo::BandAccumulate => {
-            let hook = if pair_rows {
-                shaders::FFT_BAND_IO_PAIR
-            } else {
-                shaders::FFT_BAND_IO
+            let hook = match (shape.pair, io) {
+                (false, _) => shaders::FFT_BAND_IO,
+                (true, PassIo::BandLoad) => shaders::FFT_BAND_IO_PAIR,
+                (true, _) => shaders::FFT_BAND_ACC_PAIR,
             };
             parts.extend([shaders::BAND_INDEX, &kernel, hook]);
         }
@@ -1040,10 +1061,12 @@ impl FftEngine {
             let (paired, pair_rows) = if !self.paired_passes {
                 (None, false)
             } else if strided {
-                let p = if io == PassIo::Plain {
-                    layout.paired()
-                } else {
-                    None
+                let p = match (io, fuse) {
+                    (PassIo::Plain, _) => layout.paired(),
+                    (PassIo::BandAccumulate, Fuse::Accumulate(b)) if even(b.full_width) => {
+                        layout.paired()
+                    }
+                    _ => None,
                 };
                 (p, false)
             } else {
@@ -1094,7 +1117,7 @@ impl FftEngine {
             acc.extend(extra.iter().map(|(_, a)| *a));
             let pass_layout = paired.unwrap_or(layout);
             let transforms = if io == PassIo::BandAccumulate {
-                layout.bg
+                pass_layout.bg
             } else {
                 pass_layout.batch
             };
