@@ -1063,13 +1063,19 @@ fn bench(
             mag.analyse(&gpu, t, &distinct[t % distinct.len()])?;
         }
     }
-    // Warm-up frame (first use of every pipeline), then the timed stream, then the per-stage
-    // GPU times as the median of three more frames (one frame's timestamps can be disturbed by
-    // first use or by the host).
+    // Warm-up frame (first use of every pipeline), then the timed stream with frames in flight
+    // as `magnify` keeps them (FRAMES_IN_FLIGHT, so upload and readback overlap GPU work),
+    // then the per-stage GPU times as the median of three more frames (one frame's timestamps
+    // can be disturbed by first use or by the host).
     mag.push(&gpu, 0, &distinct[0])?;
     let t1 = std::time::Instant::now();
     for t in 1..=frames {
+        if mag.in_flight() >= phasemag::magnify::FRAMES_IN_FLIGHT {
+            mag.collect(&gpu)?;
+        }
         mag.submit(&gpu, t, &distinct[t % distinct.len()])?;
+    }
+    while mag.in_flight() > 0 {
         mag.collect(&gpu)?;
     }
     let secs = t1.elapsed().as_secs_f64();
