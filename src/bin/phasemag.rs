@@ -1495,6 +1495,14 @@ fn main() -> ExitCode {
     if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
         std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
     }
+    // llvmpipe (lavapipe) spreads each dispatch's workgroups over LP_NUM_THREADS threads, one
+    // per core by default; with twice as many the end of each dispatch balances better when the
+    // host takes a core away for a while (1000×500 bench on this shared 2-core VM: 1.40-1.61
+    // → 1.50-1.86 frames/s). Only llvmpipe reads it; a value the user set wins.
+    if std::env::var_os("LP_NUM_THREADS").is_none() {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        std::env::set_var("LP_NUM_THREADS", (2 * cores).to_string());
+    }
     let cli = Cli::parse();
     let r = match cli.command {
         Command::Info { json } => info(json),
