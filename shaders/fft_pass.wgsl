@@ -1,7 +1,8 @@
 // One mixed-radix Stockham pass through global memory, all transforms of a batch at once.
 // Host-supplied constants: N, RADIX, NS (product of the radices already done), DIR, WG_X,
 // JFAST (true: neighbouring invocations take neighbouring butterflies of one transform, for
-// contiguous rows; false: neighbouring transforms, for columns), ONE_GROUP (all transforms in
+// contiguous rows; false: neighbouring transforms, for columns), J_GROUP (strided only: the
+// butterfly index is the workgroup's y, the transform the invocation's x), ONE_GROUP (all transforms in
 // one group of the layout, so no division finds a transform's start), FAST_DIV (the dispatch
 // covers < 2^24 invocations: split the flat index without an integer division). The host
 // replaces PASS_BATCH (lay.batch, or lay.bg when a pass accumulates over the bands) and, at the
@@ -17,11 +18,17 @@
 const NB: u32 = N / RADIX;
 
 @compute @workgroup_size(WG_X)
-fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     let flat = gid.x + gid.y * (lay.grid_x * WG_X);
     var j: u32;
     var q: u32;
-    if (JFAST) {
+    if (J_GROUP) {
+        // Grid (transforms / WG_X, NB): every invocation of a workgroup has the same butterfly
+        // j, so j, k and the twiddle indices are the same in every lane (llvmpipe then loads
+        // each twiddle once instead of once per lane), and no division splits the index.
+        q = gid.x;
+        j = wid.y;
+    } else if (JFAST) {
         j = flat % NB;
         q = flat / NB;
     } else if (FAST_DIV) {

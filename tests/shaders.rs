@@ -22,6 +22,7 @@ fn fft_shaders_validate() {
                         fast_div: true,
                         uniform_twiddles,
                         pair,
+                        j_group: !jfast && pair,
                     };
                     let src = pass_source_io(radix * 4, radix, 4, dir, jfast, PassIo::Plain, shape);
                     validate(&format!("fft_pass r={radix} {shape:?}"), &src)
@@ -64,6 +65,7 @@ fn fft_shaders_validate() {
                             fast_div,
                             uniform_twiddles: ns > 1,
                             pair,
+                            j_group: !jfast && one_group,
                         };
                         let src = pass_source_io(radix * 4, radix, ns, dir, jfast, io, shape);
                         validate(&format!("fft_pass r={radix} {io:?} {shape:?}"), &src)

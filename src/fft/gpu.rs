@@ -407,6 +407,9 @@ pub struct PassShape {
     /// (`jfast`) passes: butterflies j and j + 1 of one transform, which needs `N / RADIX` and
     /// `NS` even and an even start (layout in elements, as unpaired).
     pub pair: bool,
+    /// Strided passes: dispatched as a (transforms / WG_X) × (N / RADIX) grid whose y is the
+    /// butterfly, so each workgroup's invocations share j and read the same twiddles.
+    pub j_group: bool,
 }
 
 /// [`pass_source`] with band I/O fused into the loads or stores.
@@ -605,6 +608,7 @@ pub fn pass_source_io(
         Const::U32("WG_X", WG_X),
         Const::Bool("JFAST", jfast),
         Const::Bool("ONE_GROUP", shape.one_group),
+        Const::Bool("J_GROUP", shape.j_group),
         Const::Bool("FAST_DIV", shape.fast_div),
     ];
     match io {
@@ -1133,6 +1137,10 @@ impl FftEngine {
                 fast_div: threads < (1 << 24),
                 uniform_twiddles: pass_tw.is_some(),
                 pair: paired.is_some() || pair_rows,
+                j_group: strided
+                    && self.paired_passes
+                    && (n / p.radix) as u64 <= gpu.max_groups_per_dim() as u64
+                    && (transforms as u64).div_ceil(WG_X as u64) <= gpu.max_groups_per_dim() as u64,
             };
             if shape.uniform_twiddles {
                 acc[2] = Access::Uniform;
@@ -1147,7 +1155,12 @@ impl FftEngine {
                 pass_source_io(n, p.radix, p.ns, dir, jfast, io, shape),
                 &acc,
             )?;
-            let (groups, gx) = gpu.grid(threads.div_ceil(WG_X as u64))?;
+            let (groups, gx) = if shape.j_group {
+                let gx = transforms.div_ceil(WG_X as usize) as u32;
+                ([gx, (n / p.radix) as u32, 1], gx)
+            } else {
+                gpu.grid(threads.div_ceil(WG_X as u64))?
+            };
             let mut l = pass_layout.layout();
             l.grid_x = gx;
             l.tw_off = p.tw_offset as u32;
