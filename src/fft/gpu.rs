@@ -328,10 +328,11 @@ pub struct FftEngine {
     rows: Execution,
     columns: Execution,
     max_radix: usize,
-    /// Global passes read their twiddles from a uniform where it fits (CPU adapters: llvmpipe
-    /// gathers uniforms in SIMD; a GPU's constant cache would serialise the divergent reads).
+    /// Global passes read their twiddles from a uniform where it fits, and strided ones take
+    /// the butterfly from the workgroup (CPU adapters: llvmpipe gathers uniforms in SIMD; a
+    /// GPU's constant cache would serialise the divergent reads of row passes).
     uniform_twiddles: bool,
-    /// Plain strided (column) passes take two neighbouring columns per invocation
+    /// Global passes take two columns or two butterflies per invocation
     /// ([`PassShape::pair`]) where the layout allows (CPU adapters).
     paired_passes: bool,
 }
@@ -401,11 +402,12 @@ pub struct PassShape {
     /// `array<vec4<f32>>` (cos, sin, 0, 0) instead of a storage slice at `lay.tw_off`: llvmpipe
     /// gathers uniforms in SIMD but loads storage lane by lane (≈ 3 ns per load there).
     pub uniform_twiddles: bool,
-    /// Two of everything per invocation as `vec4<f32>` (re, im, re', im'), plain I/O only
-    /// (llvmpipe pays per load and store, not per byte: 16 bytes cost ≈ 1.3× 8). Strided
-    /// passes: two neighbouring transforms, the layout given in units of such pairs. Contiguous
-    /// (`jfast`) passes: butterflies j and j + 1 of one transform, which needs `N / RADIX` and
-    /// `NS` even and an even start (layout in elements, as unpaired).
+    /// Two of everything per invocation as `vec4<f32>` (re, im, re', im'); llvmpipe pays per
+    /// load and store, not per byte (16 bytes cost ≈ 1.3× 8). Strided passes: two
+    /// neighbouring transforms, the layout given in units of such pairs (plain I/O or the
+    /// band accumulate). Contiguous (`jfast`) passes: butterflies j and j + 1 of one
+    /// transform, which needs `N / RADIX` even, `NS` even (or `NS = 1` and an even radix) and
+    /// an even start (layout in elements, as unpaired); any I/O but the accumulate.
     pub pair: bool,
     /// Strided passes: dispatched as a (transforms / WG_X) × (N / RADIX) grid whose y is the
     /// butterfly, so each workgroup's invocations share j and read the same twiddles.
@@ -744,14 +746,17 @@ impl FftEngine {
     }
 
     /// The same engine with global-pass twiddles in uniforms (`true`, the CPU-adapter default
-    /// of [`FftEngine::new`]) or in a storage buffer (`false`).
+    /// of [`FftEngine::new`]) or in a storage buffer (`false`). With uniforms, strided passes
+    /// also take their butterfly from the workgroup ([`PassShape::j_group`]) so that all lanes
+    /// read the same twiddles.
     pub fn with_uniform_twiddles(mut self, on: bool) -> FftEngine {
         self.uniform_twiddles = on;
         self
     }
 
-    /// The same engine with plain column passes two columns per invocation where the layout
-    /// allows (`true`, the CPU-adapter default of [`FftEngine::new`]) or one (`false`).
+    /// The same engine with global passes taking two columns or two butterflies per invocation
+    /// where the layout allows ([`PassShape::pair`]; `true`, the CPU-adapter default of
+    /// [`FftEngine::new`]; contiguous transforms then prefer all-even radices) or one (`false`).
     pub fn with_paired_passes(mut self, on: bool) -> FftEngine {
         self.paired_passes = on;
         self
@@ -1138,7 +1143,7 @@ impl FftEngine {
                 uniform_twiddles: pass_tw.is_some(),
                 pair: paired.is_some() || pair_rows,
                 j_group: strided
-                    && self.paired_passes
+                    && self.uniform_twiddles
                     && (n / p.radix) as u64 <= gpu.max_groups_per_dim() as u64
                     && (transforms as u64).div_ceil(WG_X as u64) <= gpu.max_groups_per_dim() as u64,
             };

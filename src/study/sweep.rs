@@ -243,7 +243,7 @@ pub struct SweepResult {
     /// Tracked histories per (alpha index, denoise, tracker), px along the axis.
     #[serde(skip)]
     pub histories: Vec<(usize, String, String, Vec<f64>)>,
-    /// One row (through the ROI centre) of every raw magnified frame, per α: [α][t][x].
+    /// One row (through the ROI centre) of every raw magnified frame, per α: `[α][t][x]`.
     #[serde(skip)]
     pub slices: Vec<Vec<Vec<f32>>>,
     /// The raw magnified frame at the largest true displacement, per α.
