@@ -8,7 +8,9 @@
 // replaces PASS_BATCH (lay.batch, or lay.bg when a pass accumulates over the bands) and, at the
 // BUTTERFLY marker, inserts the generated butterfly (src/fft/codegen.rs): loads x0..x{RADIX-1},
 // applies the pass twiddles, computes the small DFT in straight-line code and stores (or
-// accumulates) every output.
+// accumulates) every output. At the LIVE marker a pass over only the transforms that carry
+// data (fft::gpu::BandSupport) maps its q (< lay.batch, the live count) to the transform's
+// index from a uniform list.
 
 @group(0) @binding(0) var<storage, read> src: array<vec2<f32>>;
 @group(0) @binding(1) var<storage, read_write> dst: array<vec2<f32>>;
@@ -42,6 +44,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wi
     if (q >= PASS_BATCH || j >= NB) {
         return;
     }
+    //@LIVE
     var base: u32;
     if (ONE_GROUP) {
         base = lay.offset + q * lay.bs0;

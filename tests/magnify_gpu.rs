@@ -367,3 +367,63 @@ fn fused_and_separate_dispatches_agree() {
         assert!(worst >= 100.0, "{name}: {worst:.1} dB");
     }
 }
+
+/// Skipping the rows (build) and columns (collapse) outside the filters' support is exact:
+/// coefficients of every level and every magnified frame equal those of the full transforms
+/// (f32 `==`), for both banks, even and odd sizes (paired and unpaired passes), the streaming
+/// Butterworth (phase fused into the collapse) and two α (amplify fused). The support really
+/// has dead rows and columns at these sizes (asserted), so the skipping paths run.
+#[test]
+fn support_skipping_is_exact() {
+    let Some(g) = gpu() else { return };
+    let skip = engine(Execution::Passes);
+    let full = engine(Execution::Passes).with_dead_skipping(false);
+    let cases = [
+        (64usize, 96usize, Pyramid::HalfOctave, false),
+        (97, 131, Pyramid::HalfOctave, true),
+        (97, 131, Pyramid::Octave, false),
+    ];
+    for (h, w, kind, two_alpha) in cases {
+        let (t_len, fs) = (12, 64.0);
+        let frames = moving_clip(h, w, t_len, fs, 5.0, 0.3);
+        {
+            let bank = FilterBank::new(h, w, &PyramidSpec::new(kind)).unwrap();
+            let dead = bank.bands.iter().any(|b| {
+                let f =
+                    phasemag::pyramid::gpu::ifftshift_crop(&b.filter, b.crop.height, b.crop.width);
+                let s =
+                    phasemag::fft::BandSupport::from_filters(&f, 1, b.crop.height, b.crop.width);
+                let (r, c) = s.live_fractions();
+                r < 1.0 && c < 1.0
+            });
+            assert!(dead, "{h}×{w} {kind:?}: no dead rows or columns to skip");
+            let mut p = params(kind, fs, (4.0, 6.0), 8.0);
+            p.temporal = Temporal::Butterworth { order: 2 };
+            if two_alpha {
+                p.alphas = vec![4.0, 12.0];
+            }
+            let name = if two_alpha { "two α" } else { "one α" };
+            {
+                let run = |fft: &FftEngine| {
+                    let mut mag = Magnifier::new(g, fft, h, w, &p, t_len).unwrap();
+                    mag.set_reference(g, &to_f32(&frames[0])).unwrap();
+                    let mut out = Vec::new();
+                    for (t, f) in frames.iter().enumerate() {
+                        out.extend(mag.push(g, t, &to_f32(f)).unwrap());
+                    }
+                    let coef: Vec<Vec<[f32; 2]>> = (0..mag.pyramid().shapes().len())
+                        .map(|l| mag.read_coefficients(g, l).unwrap())
+                        .collect();
+                    (out, coef)
+                };
+                let (a, ca) = run(&skip);
+                let (b, cb) = run(&full);
+                assert!(
+                    ca == cb,
+                    "{h}×{w} {kind:?} {name}: band coefficients differ"
+                );
+                assert!(a == b, "{h}×{w} {kind:?} {name}: magnified frames differ");
+            }
+        }
+    }
+}

@@ -23,6 +23,7 @@ fn fft_shaders_validate() {
                         uniform_twiddles,
                         pair,
                         j_group: !jfast && pair,
+                        ..PassShape::default()
                     };
                     let src = pass_source_io(radix * 4, radix, 4, dir, jfast, PassIo::Plain, shape);
                     validate(&format!("fft_pass r={radix} {shape:?}"), &src)
@@ -59,17 +60,33 @@ fn fft_shaders_validate() {
                         } else {
                             &[false]
                         };
-                    for &pair in pairs {
+                    // Live-transform lists (support skipping) where the engine uses them.
+                    let lives: &[u32] = match io {
+                        PassIo::Plain | PassIo::BandLoad | PassIo::BandAccumulate => &[0, 16],
+                        _ => &[0],
+                    };
+                    for (&pair, &live_len) in
+                        pairs.iter().flat_map(|p| lives.iter().map(move |l| (p, l)))
+                    {
                         let shape = PassShape {
                             one_group,
                             fast_div,
                             uniform_twiddles: ns > 1,
                             pair,
                             j_group: !jfast && one_group,
+                            live_len,
+                            live_binding: match (io, pair) {
+                                (PassIo::Plain, _) => 4,
+                                (PassIo::BandLoad, true) => 7,
+                                _ => 6,
+                            },
                         };
                         let src = pass_source_io(radix * 4, radix, ns, dir, jfast, io, shape);
                         validate(&format!("fft_pass r={radix} {io:?} {shape:?}"), &src)
                             .unwrap_or_else(|e| panic!("{e}"));
+                        if live_len > 0 {
+                            assert!(src.contains("live_at("), "{io:?}: live list unused");
+                        }
                     }
                 }
             }

@@ -268,6 +268,53 @@ pub struct BandBuffers<'a> {
     pub params: &'a GpuBuffer,
     /// Width of the full-frame spectrum, elements.
     pub full_width: usize,
+    /// Where the filters are non-zero; with it the fused transforms skip the rest (see
+    /// [`BandSupport`]). `None`: every row and column is transformed.
+    pub support: Option<&'a BandSupport>,
+}
+
+/// Which crop rows and columns of a band group's filters hold any non-zero gain.
+///
+/// The build's inverse transform runs its row passes only over live rows (a dead spectrum row
+/// is zero, and so is its transform: the row passes write a buffer whose dead rows stay zero),
+/// and the collapse's forward transform runs its column passes only over live columns (the
+/// accumulate multiplies a dead column by zero gains). Skipping is exact: the outputs equal
+/// the full transforms' (up to the sign of zero). Pyramid filters are one-sided wedges, so at
+/// 1000×500 half-octave K = 8 about a quarter of the rows and columns of the large levels are
+/// dead.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct BandSupport {
+    /// `count · height`: band b's crop row i (FFT order) at `b·height + i`.
+    pub rows: Vec<bool>,
+    /// `count · width`: band b's crop column j at `b·width + j`.
+    pub cols: Vec<bool>,
+}
+
+impl BandSupport {
+    /// The support of `count` row-major `height × width` filters stored one after another.
+    pub fn from_filters(filters: &[f32], count: usize, height: usize, width: usize) -> BandSupport {
+        assert_eq!(filters.len(), count * height * width, "filter storage size");
+        let mut rows = vec![false; count * height];
+        let mut cols = vec![false; count * width];
+        for b in 0..count {
+            for i in 0..height {
+                let row = &filters[(b * height + i) * width..(b * height + i + 1) * width];
+                for (j, &g) in row.iter().enumerate() {
+                    if g != 0.0 {
+                        rows[b * height + i] = true;
+                        cols[b * width + j] = true;
+                    }
+                }
+            }
+        }
+        BandSupport { rows, cols }
+    }
+
+    /// Fraction of rows and of columns that are live.
+    pub fn live_fractions(&self) -> (f64, f64) {
+        let f = |v: &[bool]| v.iter().filter(|&&x| x).count() as f64 / v.len().max(1) as f64;
+        (f(&self.rows), f(&self.cols))
+    }
 }
 
 /// The buffers an amplifying first pass reads (the magnifier's, for one band group and α).
@@ -312,6 +359,18 @@ pub enum Amplified<'a> {
     Streaming(PhaseAmpBuffers<'a>),
 }
 
+/// Where a chain of global passes starts and ends and which transforms it runs.
+#[derive(Clone, Copy, Default)]
+struct Chain<'a> {
+    /// First pass reads this instead of the data (unfused passes only).
+    input: Option<&'a GpuBuffer>,
+    /// Last pass writes this instead of the data (not with an accumulate).
+    output: Option<&'a GpuBuffer>,
+    /// Per transform of the layout (unpaired units): carries data. Passes run over the live
+    /// ones only ([`BandSupport`]).
+    live: Option<&'a [bool]>,
+}
+
 #[derive(Clone, Copy)]
 enum Fuse<'a> {
     None,
@@ -335,6 +394,9 @@ pub struct FftEngine {
     /// Global passes take two columns or two butterflies per invocation
     /// ([`PassShape::pair`]) where the layout allows (CPU adapters).
     paired_passes: bool,
+    /// Fused band transforms skip the rows and columns outside the filters' support
+    /// ([`BandSupport`]).
+    skip_dead: bool,
 }
 
 impl std::fmt::Debug for FftEngine {
@@ -412,6 +474,13 @@ pub struct PassShape {
     /// Strided passes: dispatched as a (transforms / WG_X) × (N / RADIX) grid whose y is the
     /// butterfly, so each workgroup's invocations share j and read the same twiddles.
     pub j_group: bool,
+    /// Length in `vec4<u32>` of a uniform list at binding [`PassShape::live_binding`] (0: none).
+    /// The pass runs over `lay.batch` live transforms and takes transform `live[q]`; the
+    /// accumulate instead reads, per crop column q, a count at `q·(K+1)` and that many band
+    /// indices after it, and sums only those bands ([`BandSupport`]).
+    pub live_len: u32,
+    /// Binding of the live list (the first after the I/O hook's).
+    pub live_binding: u32,
 }
 
 /// [`pass_source`] with band I/O fused into the loads or stores.
@@ -532,8 +601,13 @@ pub fn pass_source_io(
         } else {
             "    let col = band_col(bp, q);\n"
         };
+        let lo = if shape.live_len > 0 {
+            "    let lrow = q * (bp.k + 1u);\n    let lc = live_at(lrow);\n    for (var t = 0u; t < lc; t++) {\n        let band = live_at(lrow + 1u + t);\n"
+        } else {
+            "    for (var band = 0u; band < bp.k; band++) {\n"
+        };
         let main = format!(
-            "{pre}    for (var band = 0u; band < bp.k; band++) {{\n        let base = lay.offset + band * lay.bs1 + q * lay.bs0;\n{body}    }}\n{col}{post}"
+            "{pre}{lo}        let base = lay.offset + band * lay.bs1 + q * lay.bs0;\n{body}    }}\n{col}{post}"
         );
         shaders::FFT_PASS.replace("    //@BUTTERFLY\n", &main)
     } else {
@@ -569,6 +643,15 @@ pub fn pass_source_io(
         "lay.batch"
     };
     kernel = kernel.replace("PASS_BATCH", batch);
+    if shape.live_len > 0 {
+        if io != PassIo::BandAccumulate {
+            kernel = kernel.replace("    //@LIVE\n", "    q = live_at(q);\n");
+        }
+        kernel.push_str(&format!(
+            "\n@group(0) @binding({}) var<uniform> live: array<vec4<u32>, {}>;\n\nfn live_at(i: u32) -> u32 {{\n    return live[i >> 2u][i & 3u];\n}}\n",
+            shape.live_binding, shape.live_len
+        ));
+    }
     if pair_rows {
         // One invocation per pair of butterflies (j even).
         let split = "        j = flat % NB;\n        q = flat / NB;\n";
@@ -742,6 +825,7 @@ impl FftEngine {
             max_radix: PASS_MAX_RADIX,
             uniform_twiddles: false,
             paired_passes: false,
+            skip_dead: true,
         }
     }
 
@@ -759,6 +843,14 @@ impl FftEngine {
     /// [`FftEngine::new`]; contiguous transforms then prefer all-even radices) or one (`false`).
     pub fn with_paired_passes(mut self, on: bool) -> FftEngine {
         self.paired_passes = on;
+        self
+    }
+
+    /// Let fused band transforms skip the rows (build) and columns (collapse) outside their
+    /// filters' support when the pyramid gives it ([`BandBuffers::support`]; on by default:
+    /// exact).
+    pub fn with_dead_skipping(mut self, on: bool) -> FftEngine {
+        self.skip_dead = on;
         self
     }
 
@@ -967,6 +1059,7 @@ impl FftEngine {
             scale,
             scratch_slot,
             Fuse::None,
+            Chain::default(),
             steps,
         )
     }
@@ -986,11 +1079,13 @@ impl FftEngine {
         scale: f32,
         scratch_slot: u32,
         fuse: Fuse<'_>,
+        chain: Chain<'_>,
         steps: &mut Vec<Step>,
     ) -> Result<()> {
         let n = layout.n;
         let strided = layout.es != 1;
         let scratch = self.scratch(gpu, data.size(), scratch_slot)?;
+        let fin = chain.output.unwrap_or(data);
         let radices = if self.paired_passes && !strided {
             // Even radices let every contiguous pass pair its butterflies; otherwise an even
             // radix first makes NS even in the later passes.
@@ -1020,7 +1115,8 @@ impl FftEngine {
             Ok(Some(gpu.buffer_from("fft pass twiddles", &v)?))
         };
         let mut passes = plan.passes.clone();
-        if matches!(fuse, Fuse::None) && passes.len() % 2 == 1 {
+        let in_place = chain.input.is_none_or(|b| std::ptr::eq(b, fin));
+        if matches!(fuse, Fuse::None) && in_place && passes.len() % 2 == 1 {
             passes.push(super::plan::Pass {
                 radix: 1,
                 ns: n,
@@ -1032,12 +1128,20 @@ impl FftEngine {
             Fuse::Load(b) => b.full,
             Fuse::Amplify(Amplified::Filtered(a)) => a.coef,
             Fuse::Amplify(Amplified::Streaming(a)) => a.amp.coef,
-            _ => data,
+            _ => chain.input.unwrap_or(data),
+        };
+        // Ends on `fin`: pass i writes it when an even number of passes follow.
+        let ping = |i: usize| -> &GpuBuffer {
+            if (npass - 1 - i) % 2 == 0 {
+                fin
+            } else {
+                &scratch
+            }
         };
         for (i, p) in passes.iter().enumerate() {
             let last = i + 1 == npass;
             let (io, output): (PassIo, &GpuBuffer) = match fuse {
-                Fuse::None => (PassIo::Plain, if i % 2 == 0 { &scratch } else { data }),
+                Fuse::None => (PassIo::Plain, ping(i)),
                 Fuse::Load(_) | Fuse::Amplify(_) => (
                     match (i, fuse) {
                         (0, Fuse::Load(_)) => PassIo::BandLoad,
@@ -1051,11 +1155,7 @@ impl FftEngine {
                         },
                         _ => PassIo::Plain,
                     },
-                    if (npass - 1 - i) % 2 == 0 {
-                        data
-                    } else {
-                        &scratch
-                    },
+                    ping(i),
                 ),
                 Fuse::Accumulate(b) => {
                     if last {
@@ -1125,11 +1225,42 @@ impl FftEngine {
             ];
             acc.extend(extra.iter().map(|(_, a)| *a));
             let pass_layout = paired.unwrap_or(layout);
-            let transforms = if io == PassIo::BandAccumulate {
-                pass_layout.bg
-            } else {
-                pass_layout.batch
+            // The live transforms in this pass's units (a pair is live if either half is),
+            // or for the accumulate, per crop column unit: the count, then the live bands.
+            let per = if paired.is_some() { 2 } else { 1 };
+            let live_list: Option<Vec<u32>> = chain.live.map(|lv| {
+                if io == PassIo::BandAccumulate {
+                    let k = layout.batch / layout.bg.max(1);
+                    let mut v = Vec::with_capacity(pass_layout.bg * (k + 1));
+                    for q in 0..pass_layout.bg {
+                        let at = v.len();
+                        v.push(0);
+                        for b in 0..k {
+                            if (0..per).any(|c| lv[b * layout.bg + q * per + c]) {
+                                v.push(b as u32);
+                            }
+                        }
+                        v[at] = (v.len() - at - 1) as u32;
+                        v.resize(at + k + 1, 0);
+                    }
+                    v
+                } else {
+                    (0..pass_layout.batch)
+                        .filter(|&q| (0..per).any(|c| lv[q * per + c]))
+                        .map(|q| q as u32)
+                        .collect()
+                }
+            });
+            let transforms = match (&live_list, io) {
+                (_, PassIo::BandAccumulate) => pass_layout.bg,
+                (Some(v), _) => v.len(),
+                (None, _) => pass_layout.batch,
             };
+            if transforms == 0 {
+                // Nothing live: nothing later reads what this pass would write.
+                input = output;
+                continue;
+            }
             let invocations_per = if pair_rows {
                 n / p.radix / 2
             } else {
@@ -1146,6 +1277,22 @@ impl FftEngine {
                     && self.uniform_twiddles
                     && (n / p.radix) as u64 <= gpu.max_groups_per_dim() as u64
                     && (transforms as u64).div_ceil(WG_X as u64) <= gpu.max_groups_per_dim() as u64,
+                // Rounded up to a power of two so that groups share kernels.
+                live_len: live_list.as_ref().map_or(0, |v| {
+                    v.len().div_ceil(4).next_power_of_two().max(16) as u32
+                }),
+                live_binding: acc.len() as u32,
+            };
+            let live_buf = match &live_list {
+                Some(v) => {
+                    let mut packed = vec![[0u32; 4]; shape.live_len as usize];
+                    for (i, &x) in v.iter().enumerate() {
+                        packed[i / 4][i % 4] = x;
+                    }
+                    acc.push(Access::Uniform);
+                    Some(gpu.buffer_from("fft live transforms", &packed)?)
+                }
+                None => None,
             };
             if shape.uniform_twiddles {
                 acc[2] = Access::Uniform;
@@ -1153,9 +1300,11 @@ impl FftEngine {
             let k = self.kernel(
                 gpu,
                 &format!(
-                    "fft pass n={n} r={} {io:?}{}",
+                    "fft pass n={n} r={} {io:?}{}{}{}",
                     p.radix,
-                    if shape.pair { " paired" } else { "" }
+                    if shape.pair { " paired" } else { "" },
+                    if strided { " strided" } else { "" },
+                    if shape.live_len > 0 { " live" } else { "" }
                 ),
                 pass_source_io(n, p.radix, p.ns, dir, jfast, io, shape),
                 &acc,
@@ -1171,14 +1320,19 @@ impl FftEngine {
             l.tw_off = p.tw_offset as u32;
             l.scale = if last { scale } else { 1.0 };
             l.inv_batch = 1.0 / transforms.max(1) as f32;
+            if io != PassIo::BandAccumulate {
+                l.batch = transforms as u32;
+            }
             let ub = gpu.buffer_from("fft layout", &[l])?;
             let tw_bound = pass_tw.as_ref().unwrap_or(&tw);
             let mut slices: Vec<crate::gpu::Slice<'_>> =
                 vec![input.into(), output.into(), tw_bound.into(), (&ub).into()];
             slices.extend(extra.iter().map(|(b, _)| crate::gpu::Slice::from(*b)));
+            slices.extend(live_buf.iter().map(crate::gpu::Slice::from));
             let bindings = gpu.bind(&k, slices)?;
             let mut owned = vec![ub, tw.clone(), scratch.clone()];
             owned.extend(pass_tw);
+            owned.extend(live_buf);
             steps.push(Step {
                 kernel: k,
                 bindings,
@@ -1297,8 +1451,32 @@ impl FftEngine {
         let (Recipe::Stockham(sr), Recipe::Stockham(sc)) = (&plan_r.recipe, &plan_c.recipe) else {
             return Ok(None);
         };
-        let mut push = |layout: Strided, plan: &Stockham, f: Fuse<'_>| match f {
-            Fuse::None => {
+        // Skip the dead rows of the build's row passes and the dead columns of the collapse's
+        // column passes, where the live lists fit in a uniform.
+        let support = match (fr, fc) {
+            (Fuse::Load(b), _) | (_, Fuse::Accumulate(b)) if self.skip_dead => b.support,
+            _ => None,
+        };
+        let fits = |entries: usize| {
+            (entries.div_ceil(4).next_power_of_two().max(16) * 16) as u64
+                <= gpu.max_uniform_binding()
+        };
+        let skip_rows = matches!(fr, Fuse::Load(_))
+            && support.is_some_and(|s| s.rows.len() == rows.batch && s.rows.contains(&false))
+            && fits(rows.batch);
+        let skip_cols = matches!(fc, Fuse::Accumulate(_))
+            && support.is_some_and(|s| s.cols.len() == cols.batch && s.cols.contains(&false))
+            && fits(cols.batch)
+            && fits(cols.bg * (grid.count + 1));
+        // The row passes of a skipping build end in a buffer only they write, so its dead rows
+        // stay zero (as allocated) for the column passes.
+        let zero_rows = if skip_rows {
+            Some(gpu.buffer("band rows (dead rows zero)", data.size())?)
+        } else {
+            None
+        };
+        let mut push = |layout: Strided, plan: &Stockham, f: Fuse<'_>, chain: Chain<'_>| match f {
+            Fuse::None if chain.input.is_none() => {
                 self.stockham_steps(gpu, data, layout, plan, dir, scale(layout.n), 0, &mut steps)
             }
             _ => self.global_passes(
@@ -1310,11 +1488,35 @@ impl FftEngine {
                 scale(layout.n),
                 0,
                 f,
+                chain,
                 &mut steps,
             ),
         };
-        push(rows, sr, fr)?;
-        push(cols, sc, fc)?;
+        let live_rows = support.filter(|_| skip_rows).map(|s| s.rows.as_slice());
+        let live_cols = support.filter(|_| skip_cols).map(|s| s.cols.as_slice());
+        push(
+            rows,
+            sr,
+            fr,
+            Chain {
+                input: None,
+                output: zero_rows.as_ref(),
+                live: live_rows,
+            },
+        )?;
+        push(
+            cols,
+            sc,
+            fc,
+            Chain {
+                input: zero_rows.as_ref(),
+                output: None,
+                live: live_cols,
+            },
+        )?;
+        if let (Some(z), Some(first)) = (zero_rows, steps.first_mut()) {
+            first._owned.push(z);
+        }
         Ok(Some(BoundFft {
             steps,
             label: format!(

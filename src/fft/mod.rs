@@ -9,7 +9,7 @@ pub mod gpu;
 pub mod plan;
 
 pub use gpu::{
-    AmpBuffers, Amplified, BandBuffers, BoundFft, Execution, FftEngine, FftLayout, Images,
-    PhaseAmpBuffers, Strided,
+    AmpBuffers, Amplified, BandBuffers, BandSupport, BoundFft, Execution, FftEngine, FftLayout,
+    Images, PhaseAmpBuffers, Strided,
 };
 pub use plan::{next_fast_len, Direction, Plan1d, Planner};

@@ -164,6 +164,13 @@ enum Op<'a> {
     },
 }
 
+/// `PHASEMAG_TIME_DISPATCHES=1`: every dispatch is its own stage named after its kernel, so
+/// `phasemag bench` reports GPU ms per kernel (for profiling; one compute pass per dispatch).
+fn time_dispatches() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| std::env::var("PHASEMAG_TIME_DISPATCHES").is_ok_and(|v| v == "1"))
+}
+
 /// Work recorded for one submission: dispatches and copies in order, grouped into stages.
 ///
 /// Consecutive dispatches of a stage share one compute pass; wgpu inserts the storage barriers
@@ -192,6 +199,9 @@ impl<'a> Batch<'a> {
         bindings: &'a Bindings,
         groups: [u32; 3],
     ) -> &mut Self {
+        if time_dispatches() {
+            self.ops.push(Op::Stage(kernel.label.clone()));
+        }
         self.ops.push(Op::Dispatch {
             kernel,
             bindings,

@@ -192,7 +192,8 @@ pub struct BlurParams {
 /// Device memory a magnification needs, bytes, by purpose.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct MemoryEstimate {
-    /// Pyramid: filters, band coefficients, processed bands, full-frame buffers.
+    /// Pyramid: filters, band coefficients, processed bands, the row buffers of builds that
+    /// skip dead rows ([`crate::fft::BandSupport`]), full-frame buffers.
     pub pyramid: u64,
     /// Reference coefficients and filtered phase.
     pub phase: u64,
@@ -298,7 +299,9 @@ impl Magnifier {
         let (bank, _) = FilterBank::for_frame(height, width, &params.pyramid)?;
         let coefs = bank.band_coefficients() as u64;
         let full = (bank.height * bank.width) as u64;
-        let pyramid = coefs * (8 + 8 + 4) + full * (4 + 4 + 8 + 8 + 4);
+        // Per coefficient: coefficients, processed bands, filter gain, and the row buffer of a
+        // build that skips dead rows (fused band transforms; counted everywhere: an upper bound).
+        let pyramid = coefs * (8 + 8 + 4 + 8) + full * (4 + 4 + 8 + 8 + 4);
         let phase = coefs * (8 + 4) + if params.sigma > 0.0 { coefs * 8 } else { 0 };
         let temporal_state = match params.temporal {
             Temporal::Butterworth { order } => match params.state_precision {

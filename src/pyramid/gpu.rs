@@ -20,7 +20,7 @@ use bytemuck::{Pod, Zeroable};
 use super::filters::FilterBank;
 use super::pad::PadPlan;
 use crate::error::Result;
-use crate::fft::{Amplified, BandBuffers, BoundFft, Direction, FftEngine, Images};
+use crate::fft::{Amplified, BandBuffers, BandSupport, BoundFft, Direction, FftEngine, Images};
 use crate::gpu::{Access, Batch, Bindings, Gpu, GpuBuffer, Kernel};
 use crate::shaders::{self, Const};
 
@@ -126,6 +126,8 @@ struct Level {
     band_forward: BoundFft,
     filt: GpuBuffer,
     accumulate_params: GpuBuffer,
+    /// Where the group's filters are non-zero (the fused transforms skip the rest).
+    support: BandSupport,
     _keep: Vec<GpuBuffer>,
 }
 
@@ -342,6 +344,7 @@ impl GpuPyramid {
             for &b in &shape.bands {
                 filt.extend(ifftshift_crop(&bank.bands[b].filter, hb, wb));
             }
+            let support = BandSupport::from_filters(&filt, k, hb, wb);
             let filt = gpu.buffer_from("band filters", &filt)?;
             let coef = gpu.buffer("band coefficients", (k * area * 8) as u64)?;
             let out = gpu.buffer("processed bands", (k * area * 8) as u64)?;
@@ -374,6 +377,7 @@ impl GpuPyramid {
                     filters: &filt,
                     params: &pe,
                     full_width: w,
+                    support: Some(&support),
                 },
             )?;
             let fused_out = fft.bind_2d_band_accumulate(
@@ -385,6 +389,7 @@ impl GpuPyramid {
                     filters: &filt,
                     params: &pa,
                     full_width: w,
+                    support: Some(&support),
                 },
             )?;
             let (band_inverse, extract) = match fused_in {
@@ -428,6 +433,7 @@ impl GpuPyramid {
                 band_forward,
                 filt,
                 accumulate_params: pa,
+                support,
                 _keep: vec![pe],
             });
         }
@@ -562,6 +568,7 @@ impl GpuPyramid {
                 filters: &lv.filt,
                 params: &lv.accumulate_params,
                 full_width: self.plan.padded_width,
+                support: Some(&lv.support),
             },
         )
     }
