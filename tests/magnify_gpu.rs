@@ -371,19 +371,25 @@ fn fused_and_separate_dispatches_agree() {
 /// Skipping the rows (build) and columns (collapse) outside the filters' support is exact:
 /// coefficients of every level and every magnified frame equal those of the full transforms
 /// (f32 `==`), for both banks, even and odd sizes (paired and unpaired passes), the streaming
-/// Butterworth (phase fused into the collapse) and two α (amplify fused). The support really
+/// Butterworth (phase fused into the collapse) and two α (amplify fused), with the global
+/// passes tuned for CPU adapters and for GPUs. The support really
 /// has dead rows and columns at these sizes (asserted), so the skipping paths run.
 #[test]
 fn support_skipping_is_exact() {
     let Some(g) = gpu() else { return };
-    let skip = engine(Execution::Passes);
-    let full = engine(Execution::Passes).with_dead_skipping(false);
+    // Global passes tuned as on CPU adapters, and as on GPUs (storage twiddles, one element
+    // per invocation, strided passes split by division) for lengths beyond workgroup memory.
+    let cpu_tuned = || engine(Execution::Passes);
+    let gpu_tuned = || FftEngine::with_execution(Execution::Passes, Execution::Passes);
     let cases = [
-        (64usize, 96usize, Pyramid::HalfOctave, false),
-        (97, 131, Pyramid::HalfOctave, true),
-        (97, 131, Pyramid::Octave, false),
+        (64usize, 96usize, Pyramid::HalfOctave, false, true),
+        (97, 131, Pyramid::HalfOctave, true, true),
+        (97, 131, Pyramid::Octave, false, true),
+        (64, 96, Pyramid::HalfOctave, false, false),
     ];
-    for (h, w, kind, two_alpha) in cases {
+    for (h, w, kind, two_alpha, cpu) in cases {
+        let make = if cpu { cpu_tuned } else { gpu_tuned };
+        let (skip, full) = (make(), make().with_dead_skipping(false));
         let (t_len, fs) = (12, 64.0);
         let frames = moving_clip(h, w, t_len, fs, 5.0, 0.3);
         {
