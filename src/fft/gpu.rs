@@ -280,8 +280,8 @@ pub struct BandBuffers<'a> {
 /// and the collapse's forward transform runs its column passes only over live columns (the
 /// accumulate multiplies a dead column by zero gains). Skipping is exact: the outputs equal
 /// the full transforms' (up to the sign of zero). Pyramid filters are one-sided wedges, so at
-/// 1000×500 half-octave K = 8 about a quarter of the rows and columns of the large levels are
-/// dead.
+/// 1000×500 half-octave K = 8 19 % of the rows and of the columns are dead (weighted by
+/// coefficients; 18-20 % on every large level).
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct BandSupport {
     /// `count · height`: band b's crop row i (FFT order) at `b·height + i`.
