@@ -1,7 +1,8 @@
 //! Memory stays flat while a long clip streams through the pipelined magnifier (Butterworth,
 //! 128×128, half-octave): host RSS (which on lavapipe includes device memory) at the checkpoint
-//! and at the end differ by less than 16 MiB, and the device-memory plan does not depend on the
-//! clip length. The suite runs 1,000 frames (checkpoint at 250); `make test-long` runs the
+//! and at the end differ by less than 16 MiB, the device buffers held (measured by the `Gpu`'s
+//! ledger) are the same at the checkpoint and at the last frame, and the device-memory plan does
+//! not depend on the clip length. The suite runs 1,000 frames (checkpoint at 250); `make test-long` runs the
 //! issue's 5,000 (checkpoint at 1,000).
 
 mod common;
@@ -44,6 +45,7 @@ fn stream(frames: usize, checkpoint: usize) {
         "device memory must not depend on the clip length"
     );
     let at_checkpoint = AtomicU64::new(0);
+    let device_at = [AtomicU64::new(0), AtomicU64::new(0)];
     let mut sum = 0.0f64;
     let mut written = 0usize;
     let t0 = std::time::Instant::now();
@@ -56,6 +58,10 @@ fn stream(frames: usize, checkpoint: usize) {
         |t| {
             if t == checkpoint {
                 at_checkpoint.store(rss_kib(), Ordering::Relaxed);
+                device_at[0].store(g.buffer_bytes().live, Ordering::Relaxed);
+            }
+            if t + 1 == frames {
+                device_at[1].store(g.buffer_bytes().live, Ordering::Relaxed);
             }
             Ok(Frame::grey(128, 128, distinct[t % 25].clone()))
         },
@@ -71,9 +77,12 @@ fn stream(frames: usize, checkpoint: usize) {
     let secs = t0.elapsed().as_secs_f64();
     eprintln!(
         "{frames} frames of 128×128 (Butterworth, half-octave): host RSS {mid} KiB at frame \
-         {checkpoint}, {end} KiB at frame {frames} ({:+} KiB); device plan {:.1} MiB for any \
-         length; {:.1} frames/s",
+         {checkpoint}, {end} KiB at frame {frames} ({:+} KiB); device buffers {} B at frame \
+         {checkpoint}, {} B at frame {frames}; device plan {:.1} MiB for any length; {:.1} \
+         frames/s",
         end as i64 - mid as i64,
+        device_at[0].load(Ordering::Relaxed),
+        device_at[1].load(Ordering::Relaxed),
         plan_long as f64 / 1048576.0,
         frames as f64 / secs
     );
@@ -81,6 +90,15 @@ fn stream(frames: usize, checkpoint: usize) {
     assert!(sum.is_finite());
     assert!(mid > 0);
     assert!(end < mid + 16 * 1024, "RSS grew from {mid} to {end} KiB");
+    let (dev_mid, dev_end) = (
+        device_at[0].load(Ordering::Relaxed),
+        device_at[1].load(Ordering::Relaxed),
+    );
+    assert!(dev_mid > 0);
+    assert_eq!(
+        dev_mid, dev_end,
+        "device buffers grew from {dev_mid} to {dev_end} bytes"
+    );
 }
 
 #[test]

@@ -433,3 +433,59 @@ fn support_skipping_is_exact() {
         }
     }
 }
+
+/// The `Gpu`'s buffer ledger (what `phasemag bench` reports as device memory) counts what is
+/// held: a buffer once however often it is cloned, released with its last clone; a magnifier
+/// and its FFT engine give back everything they allocated, and what they held is of the size
+/// the plan says (within a factor 1.5 either way at this small size). Runs on its own device:
+/// other tests allocate on the shared one meanwhile.
+#[test]
+fn buffer_ledger_counts_held_device_memory() {
+    if gpu().is_none() {
+        return;
+    }
+    let g = phasemag::gpu::Gpu::new().expect("a second device on the adapter");
+    // The readback staging buffer grows on first use and is kept: create it up front.
+    let tmp = g.buffer("priming", 1 << 20).unwrap();
+    g.read::<f32>(&tmp, 0, 1 << 18).unwrap();
+    drop(tmp);
+    let base = g.buffer_bytes().live;
+    let b = g.buffer("ledger test", 1001).unwrap();
+    let c = b.clone();
+    assert_eq!(
+        g.buffer_bytes().live,
+        base + 1004,
+        "rounded up to 4, counted once"
+    );
+    drop(b);
+    assert_eq!(g.buffer_bytes().live, base + 1004, "a clone still holds it");
+    drop(c);
+    assert_eq!(g.buffer_bytes().live, base);
+
+    let (h, w, t_len, fs) = (64, 96, 6, 64.0);
+    let frames = moving_clip(h, w, t_len, fs, 5.0, 0.3);
+    let mut p = params(Pyramid::HalfOctave, fs, (4.0, 6.0), 8.0);
+    p.temporal = Temporal::Butterworth { order: 2 };
+    let held = {
+        let fft = FftEngine::new(&g);
+        let mut mag = Magnifier::new(&g, &fft, h, w, &p, t_len).unwrap();
+        mag.set_reference(&g, &to_f32(&frames[0])).unwrap();
+        for (t, f) in frames.iter().enumerate() {
+            mag.push(&g, t, &to_f32(f)).unwrap();
+        }
+        let held = g.buffer_bytes().live - base;
+        let plan = Magnifier::memory_estimate(h, w, &p, t_len).unwrap().total + fft.scratch_bytes();
+        eprintln!("{h}×{w} magnifier holds {held} B of device buffers; plan {plan} B");
+        assert!(
+            held as f64 > plan as f64 / 1.5 && (held as f64) < plan as f64 * 1.5,
+            "held {held} B, plan {plan} B"
+        );
+        held
+    };
+    assert_eq!(
+        g.buffer_bytes().live,
+        base,
+        "magnifier and engine released all"
+    );
+    assert!(g.buffer_bytes().peak >= base + held);
+}

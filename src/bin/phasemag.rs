@@ -1088,7 +1088,10 @@ fn bench(
     }
     let stages = median_stages(&runs);
     let est = Magnifier::memory_estimate(height, width, &p, clip)?;
-    let device = est.total + fft.scratch_bytes();
+    // Measured: every buffer created through `gpu` (magnifier, FFT scratch, staging); beside
+    // it the plan that `magnify` checks against the adapter before it allocates.
+    let device = gpu.buffer_bytes().peak;
+    let planned = est.total + fft.scratch_bytes();
     let report = serde_json::json!({
         "adapter": gpu.summary().adapter,
         "width": width,
@@ -1103,6 +1106,7 @@ fn bench(
         "setup_s": setup_s,
         "gpu_ms_per_stage": stages,
         "device_bytes": device,
+        "device_bytes_planned": planned,
         "host_peak_rss_kib": peak_rss_kib(),
     });
     if json {
@@ -1123,8 +1127,9 @@ fn bench(
             println!("  {:28} {:9.2} ms", s.stage, s.ms);
         }
         println!(
-            "device memory {:.1} MiB, host peak RSS {} KiB",
+            "device memory {:.1} MiB (planned {:.1} MiB), host peak RSS {} KiB",
             device as f64 / 1048576.0,
+            planned as f64 / 1048576.0,
             peak_rss_kib()
                 .map(|v| v.to_string())
                 .unwrap_or_else(|| "?".into())

@@ -13,7 +13,8 @@
 //! discrete > integrated > virtual > CPU (lavapipe) > other; `WGPU_ADAPTER_NAME` picks the first
 //! adapter whose name contains the given text (case-insensitive) and is an error if none does.
 
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 
 use serde::Serialize;
 
@@ -72,6 +73,50 @@ pub enum Access {
 pub struct GpuBuffer {
     buffer: wgpu::Buffer,
     size: u64,
+    _held: Arc<Held>,
+}
+
+/// Bytes of the buffers a [`Gpu`] has created and not yet released (see
+/// [`Gpu::buffer_bytes`]).
+#[derive(Debug, Default)]
+struct Ledger {
+    live: AtomicU64,
+    peak: AtomicU64,
+}
+
+impl Ledger {
+    fn hold(self: &Arc<Self>, bytes: u64) -> Arc<Held> {
+        let now = self.live.fetch_add(bytes, Ordering::Relaxed) + bytes;
+        self.peak.fetch_max(now, Ordering::Relaxed);
+        Arc::new(Held {
+            bytes,
+            ledger: Arc::clone(self),
+        })
+    }
+}
+
+/// One buffer's entry in the [`Ledger`], released when the last clone of the buffer goes.
+#[derive(Debug)]
+struct Held {
+    bytes: u64,
+    ledger: Arc<Ledger>,
+}
+
+impl Drop for Held {
+    fn drop(&mut self) {
+        self.ledger.live.fetch_sub(self.bytes, Ordering::Relaxed);
+    }
+}
+
+/// Device memory in buffers created through one [`Gpu`] (storage, uniform, staging and
+/// timestamp buffers), bytes. Pipelines, bind groups and the driver's own allocations are not
+/// included.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub struct BufferBytes {
+    /// Held now.
+    pub live: u64,
+    /// The most held at once since the `Gpu` was created.
+    pub peak: u64,
 }
 
 impl GpuBuffer {
@@ -142,6 +187,7 @@ pub struct Submission(wgpu::SubmissionIndex);
 pub struct Download {
     buffer: wgpu::Buffer,
     size: u64,
+    _held: Arc<Held>,
 }
 
 enum Op<'a> {
@@ -266,6 +312,8 @@ struct Timer {
     resolve: wgpu::Buffer,
     readback: wgpu::Buffer,
     period_ns: f64,
+    /// The ledger's entry for `resolve` and `readback`.
+    _held: Arc<Held>,
 }
 
 /// The GPU: adapter, device, queue and a reusable readback staging buffer.
@@ -276,8 +324,9 @@ pub struct Gpu {
     summary: AdapterSummary,
     class: AdapterClass,
     limits: wgpu::Limits,
-    staging: Mutex<Option<wgpu::Buffer>>,
+    staging: Mutex<Option<(wgpu::Buffer, Arc<Held>)>>,
     timer: Option<Timer>,
+    ledger: Arc<Ledger>,
 }
 
 impl std::fmt::Debug for Gpu {
@@ -387,6 +436,7 @@ impl Gpu {
         } else {
             AdapterClass::Gpu
         };
+        let ledger = Arc::new(Ledger::default());
         let timer = timestamps.then(|| {
             let queries = device.create_query_set(&wgpu::QuerySetDescriptor {
                 label: Some("stage timestamps"),
@@ -410,6 +460,7 @@ impl Gpu {
                 queries,
                 resolve,
                 readback,
+                _held: ledger.hold(2 * bytes),
                 period_ns: queue.get_timestamp_period() as f64,
             }
         });
@@ -422,7 +473,18 @@ impl Gpu {
             limits,
             staging: Mutex::new(None),
             timer,
+            ledger,
         })
+    }
+
+    /// Device memory held in buffers created through this `Gpu` now, and the most held at once
+    /// (see [`BufferBytes`]): what the magnifier really allocated, beside the plan of
+    /// `Magnifier::memory_estimate`.
+    pub fn buffer_bytes(&self) -> BufferBytes {
+        BufferBytes {
+            live: self.ledger.live.load(Ordering::Relaxed),
+            peak: self.ledger.peak.load(Ordering::Relaxed),
+        }
     }
 
     /// What the adapter is and the limits in force.
@@ -506,7 +568,11 @@ impl Gpu {
                 | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        Ok(GpuBuffer { buffer, size })
+        Ok(GpuBuffer {
+            buffer,
+            size,
+            _held: self.ledger.hold(size),
+        })
     }
 
     /// A buffer holding `data`.
@@ -786,6 +852,7 @@ impl Gpu {
     pub fn download_buffer(&self, label: &str, size: u64) -> Download {
         let size = size.max(4).div_ceil(4) * 4;
         Download {
+            _held: self.ledger.hold(size),
             buffer: self.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
                 size,
@@ -872,15 +939,19 @@ impl Gpu {
         }
         let mut guard = self.staging.lock().expect("staging lock");
         let need = bytes.div_ceil(4) * 4;
-        if guard.as_ref().is_none_or(|s| s.size() < need) {
-            *guard = Some(self.device.create_buffer(&wgpu::BufferDescriptor {
+        if guard.as_ref().is_none_or(|(s, _)| s.size() < need) {
+            // The old one (if any) is released first, so the ledger never counts both.
+            *guard = None;
+            let size = need.next_power_of_two();
+            let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("readback staging"),
-                size: need.next_power_of_two(),
+                size,
                 usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
-            }));
+            });
+            *guard = Some((buffer, self.ledger.hold(size)));
         }
-        let staging = guard.as_ref().expect("staging buffer");
+        let (staging, _) = guard.as_ref().expect("staging buffer");
         let mut enc = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
