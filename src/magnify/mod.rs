@@ -302,6 +302,8 @@ impl Magnifier {
         // Per coefficient: coefficients, processed bands, filter gain, and the row buffer of a
         // build that skips dead rows (fused band transforms; counted everywhere: an upper bound).
         let pyramid = coefs * (8 + 8 + 4 + 8) + full * (4 + 4 + 8 + 8 + 4);
+        // Reference coefficients and the filtered phase (not allocated where the phase update is
+        // fused into the collapse: an upper bound), and the blur's scratch.
         let phase = coefs * (8 + 4) + if params.sigma > 0.0 { coefs * 8 } else { 0 };
         let temporal_state = match params.temporal {
             Temporal::Butterworth { order } => match params.state_precision {
@@ -519,7 +521,13 @@ impl Magnifier {
         for (l, shape) in pyr.shapes().into_iter().enumerate() {
             let n = shape.coefficients();
             let refc = gpu.buffer("reference coefficients", (n * 8) as u64)?;
-            let dphi = gpu.buffer("filtered phase", (n * 4) as u64)?;
+            // The fused collapse pass keeps the filtered phase in registers: the buffer is for
+            // the separate phase and amplify kernels, allocated in full only where they run.
+            let dphi_bytes = (n * 4) as u64;
+            let mut dphi = gpu.buffer(
+                "filtered phase",
+                if streaming_fusion { 4 } else { dphi_bytes },
+            )?;
             let state_len = match (active[l], params.temporal) {
                 (false, _) => 0,
                 // f16: one u32 holds a section's (z1, z2).
@@ -539,20 +547,8 @@ impl Magnifier {
                 }],
             )?;
             let coef = pyr.coefficients(l);
-            let phase_bind = gpu.bind(
-                &k_phase,
-                [
-                    coef.into(),
-                    (&refc).into(),
-                    (&state).into(),
-                    (&dphi).into(),
-                    (&sos_buf).into(),
-                    (&bintw).into(),
-                    (&pp).into(),
-                ],
-            )?;
             let mut keep = vec![state, pp];
-            let mut amp_binds = Vec::new();
+            let mut amp_params = Vec::new();
             let mut amp_ffts = Vec::new();
             for &alpha in &params.alphas {
                 let ap = gpu.buffer_from(
@@ -564,16 +560,6 @@ impl Magnifier {
                         pad0: 0,
                     }],
                 )?;
-                amp_binds.push(gpu.bind(
-                    &k_amp,
-                    [
-                        coef.into(),
-                        (&refc).into(),
-                        (&dphi).into(),
-                        pyr.processed(l).into(),
-                        (&ap).into(),
-                    ],
-                )?);
                 let amp = AmpBuffers {
                     coef,
                     dphi: &dphi,
@@ -593,9 +579,39 @@ impl Magnifier {
                     Amplified::Filtered(amp)
                 };
                 amp_ffts.push(pyr.bind_amplified_collapse(gpu, fft, l, amplified)?);
+                amp_params.push(ap);
+            }
+            let fused = streaming_fusion && amp_ffts.iter().all(Option::is_some);
+            phase_fused.push(fused);
+            if dphi.size() < dphi_bytes && !fused {
+                dphi = gpu.buffer("filtered phase", dphi_bytes)?;
+            }
+            let phase_bind = gpu.bind(
+                &k_phase,
+                [
+                    coef.into(),
+                    (&refc).into(),
+                    (&keep[0]).into(),
+                    (&dphi).into(),
+                    (&sos_buf).into(),
+                    (&bintw).into(),
+                    (&keep[1]).into(),
+                ],
+            )?;
+            let mut amp_binds = Vec::new();
+            for ap in amp_params {
+                amp_binds.push(gpu.bind(
+                    &k_amp,
+                    [
+                        coef.into(),
+                        (&refc).into(),
+                        (&dphi).into(),
+                        pyr.processed(l).into(),
+                        (&ap).into(),
+                    ],
+                )?);
                 keep.push(ap);
             }
-            phase_fused.push(streaming_fusion && amp_ffts.iter().all(Option::is_some));
             let blur_binds = match &blur_setup {
                 Some(((k0, k1), weights)) => {
                     let tmp = gpu.buffer("blur scratch", (n * 8) as u64)?;
