@@ -22,7 +22,12 @@ fn rss_kib() -> u64 {
 }
 
 fn stream(frames: usize, checkpoint: usize) {
-    let Some(g) = gpu() else { return };
+    if gpu().is_none() {
+        return;
+    }
+    // A device of its own: its buffer ledger then counts only this stream (tests of this file
+    // may run at once).
+    let g = &phasemag::gpu::Gpu::new().expect("a second device on the adapter");
     let fft = FftEngine::new(g);
     let sp = SynthParams {
         width: 128,
@@ -97,7 +102,7 @@ fn stream(frames: usize, checkpoint: usize) {
     assert!(dev_mid > 0);
     assert_eq!(
         dev_mid, dev_end,
-        "device buffers grew from {dev_mid} to {dev_end} bytes"
+        "device buffers changed from {dev_mid} to {dev_end} bytes"
     );
 }
 
