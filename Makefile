@@ -64,6 +64,6 @@ test-slurm: setup
 bench: setup
 	$(CARGO) bench
 
-# The 5,000-frame streaming memory check (about 7 minutes on lavapipe; not part of make test).
+# The 5,000-frame streaming memory check (2-7 minutes on lavapipe; not part of make test).
 test-long: setup
 	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release --test long_stream -- --ignored --nocapture

@@ -2,8 +2,8 @@
 //! 128×128, half-octave): host RSS (which on lavapipe includes device memory) at the checkpoint
 //! and at the end differ by less than 16 MiB, the device buffers held (measured by the `Gpu`'s
 //! ledger) are the same at the checkpoint and at the last frame, and the device-memory plan does
-//! not depend on the clip length. The suite runs 1,000 frames (checkpoint at 250); `make test-long` runs the
-//! issue's 5,000 (checkpoint at 1,000).
+//! not depend on the clip length. The suite runs 1,000 frames (checkpoint at 250);
+//! `make test-long` runs the 5,000 (checkpoint at 1,000).
 
 mod common;
 mod video_common;
@@ -112,7 +112,7 @@ fn thousand_frames_stream_in_flat_memory() {
 }
 
 #[test]
-#[ignore = "5,000 frames take ~7 minutes on lavapipe: make test-long"]
+#[ignore = "5,000 frames take 2-7 minutes on lavapipe: make test-long"]
 fn five_thousand_frames_stream_in_flat_memory() {
     stream(5000, 1000);
 }
