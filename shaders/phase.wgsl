@@ -9,7 +9,8 @@
 //                       (bintw[b] = exp(+2 pi i j_b t / T), scale = 2 / T).
 // Host-supplied constants: MODE, NSEC, NBINS, WG_X. The state binding and its accessors
 // (load_z / store_z, acc_get / acc_set) come from common/state_f32.wgsl or state_f16.wgsl,
-// phase_diff and butterworth_step from common/phase_fn.wgsl.
+// phase_diff and butterworth_step from common/phase_fn.wgsl, the bin twiddles (binding 5,
+// bin_tw) from common/bintw_uniform.wgsl or bintw_storage.wgsl.
 
 struct PhaseParams {
     n: u32,
@@ -22,7 +23,6 @@ struct PhaseParams {
 @group(0) @binding(1) var<storage, read> refc: array<vec2<f32>>;
 @group(0) @binding(3) var<storage, read_write> dphi: array<f32>;
 @group(0) @binding(4) var<uniform> sos: array<vec4<f32>, 2u * NSEC + 2u>;
-@group(0) @binding(5) var<storage, read> bintw: array<vec2<f32>>;
 @group(0) @binding(6) var<uniform> pp: PhaseParams;
 
 fn phase_diff_at(i: u32) -> f32 {
@@ -41,12 +41,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     } else if (MODE == 1u) {
         let x = phase_diff_at(i);
         for (var b = 0u; b < NBINS; b++) {
-            acc_set(b, i, n, acc_get(b, i, n) + x * bintw[b]);
+            acc_set(b, i, n, acc_get(b, i, n) + x * bin_tw(b));
         }
     } else {
         var y = 0.0;
         for (var b = 0u; b < NBINS; b++) {
-            let w = bintw[b];
+            let w = bin_tw(b);
             let a = acc_get(b, i, n);
             y += a.x * w.x - a.y * w.y;
         }

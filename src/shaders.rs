@@ -29,6 +29,10 @@ pub const FFT_BAND_ACC_PAIR: &str = include_str!("../shaders/fft_band_acc_pair.w
 pub const FRAME: &str = include_str!("../shaders/frame.wgsl");
 /// Phase difference, Butterworth IIR, ideal-filter accumulation and synthesis.
 pub const PHASE: &str = include_str!("../shaders/phase.wgsl");
+/// The ideal filter's bin twiddles for [`PHASE`] as a uniform (binding 5; needs `NBINS_U`).
+pub const BINTW_UNIFORM: &str = include_str!("../shaders/common/bintw_uniform.wgsl");
+/// [`BINTW_UNIFORM`] as a storage buffer, for bin counts beyond the uniform binding.
+pub const BINTW_STORAGE: &str = include_str!("../shaders/common/bintw_storage.wgsl");
 /// Temporal-filter state in f32 (accessors used by [`PHASE`]; binding 2, see
 /// [`state_at_binding`]).
 pub const STATE_F32: &str = include_str!("../shaders/common/state_f32.wgsl");

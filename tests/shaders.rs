@@ -120,14 +120,21 @@ fn element_shaders_validate() {
         }
     }
     for state in [sh::STATE_F32, sh::STATE_F16] {
-        for mode in 0..3u32 {
-            let c = [
-                Const::U32("MODE", mode),
-                Const::U32("NSEC", 2),
-                Const::U32("NBINS", 3),
-                Const::U32("WG_X", 64),
-            ];
-            check("phase", &c, &[sh::COMPLEX, state, sh::PHASE_FN, sh::PHASE]);
+        for bintw in [sh::BINTW_UNIFORM, sh::BINTW_STORAGE] {
+            for mode in 0..3u32 {
+                let c = [
+                    Const::U32("MODE", mode),
+                    Const::U32("NSEC", 2),
+                    Const::U32("NBINS", 3),
+                    Const::U32("NBINS_U", 3),
+                    Const::U32("WG_X", 64),
+                ];
+                check(
+                    "phase",
+                    &c,
+                    &[sh::COMPLEX, state, bintw, sh::PHASE_FN, sh::PHASE],
+                );
+            }
         }
     }
     for attenuate in [false, true] {

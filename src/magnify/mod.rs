@@ -231,6 +231,8 @@ pub struct Magnifier {
     k_amp: Arc<Kernel>,
     k_blur: Option<(Arc<Kernel>, Arc<Kernel>)>,
     bintw: GpuBuffer,
+    /// `bintw` holds one `vec4` per bin (a uniform) rather than one `vec2` (storage).
+    bintw_uniform: bool,
     bins: Vec<usize>,
     clip_len: usize,
     has_reference: bool,
@@ -407,11 +409,14 @@ impl Magnifier {
             }
         };
         let nbins = bins.len().max(1);
+        // The bin twiddles as a uniform (one vec4 per bin) where they fit.
+        let bintw_uniform = (nbins * 16) as u64 <= gpu.max_uniform_binding();
         let phase_consts = |mode: u32| {
             vec![
                 Const::U32("MODE", mode),
                 Const::U32("NSEC", nsec as u32),
                 Const::U32("NBINS", bins.len() as u32),
+                Const::U32("NBINS_U", nbins as u32),
                 Const::U32("WG_X", WG_X),
             ]
         };
@@ -421,7 +426,11 @@ impl Magnifier {
             Access::ReadWrite,
             Access::ReadWrite,
             Access::Uniform,
-            Access::Read,
+            if bintw_uniform {
+                Access::Uniform
+            } else {
+                Access::Read
+            },
             Access::Uniform,
         ];
         // validate() keeps f16 state to Butterworth.
@@ -431,7 +440,16 @@ impl Magnifier {
         } else {
             shaders::STATE_F32
         };
-        let body = format!("{state_src}\n{}\n{}", shaders::PHASE_FN, shaders::PHASE);
+        let bintw_src = if bintw_uniform {
+            shaders::BINTW_UNIFORM
+        } else {
+            shaders::BINTW_STORAGE
+        };
+        let body = format!(
+            "{state_src}\n{bintw_src}\n{}\n{}",
+            shaders::PHASE_FN,
+            shaders::PHASE
+        );
         let (k_phase, k_phase_synth) = match params.temporal {
             Temporal::Butterworth { .. } => (
                 element_kernel(
@@ -503,7 +521,8 @@ impl Magnifier {
             None
         };
         let sos_buf = gpu.buffer_from("biquad sections", &sos)?;
-        let bintw = gpu.buffer("ideal bin twiddles", (nbins * 8) as u64)?;
+        let bintw_stride = if bintw_uniform { 16 } else { 8 };
+        let bintw = gpu.buffer("ideal bin twiddles", (nbins * bintw_stride) as u64)?;
         let scale = if bins.is_empty() {
             1.0
         } else {
@@ -675,6 +694,7 @@ impl Magnifier {
             k_amp,
             k_blur: blur_setup.map(|(k, _)| k),
             bintw,
+            bintw_uniform,
             bins,
             clip_len,
             has_reference: false,
@@ -774,7 +794,12 @@ impl Magnifier {
                 [th.cos() as f32, th.sin() as f32]
             })
             .collect();
-        gpu.write(&self.bintw, 0, &tw);
+        if self.bintw_uniform {
+            let padded: Vec<[f32; 4]> = tw.iter().map(|w| [w[0], w[1], 0.0, 0.0]).collect();
+            gpu.write(&self.bintw, 0, &padded);
+        } else {
+            gpu.write(&self.bintw, 0, &tw);
+        }
     }
 
     /// Ideal filter, pass 1: accumulate frame `t` (0-based, all `clip_len` frames in any order).
