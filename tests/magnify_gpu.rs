@@ -252,6 +252,13 @@ fn bad_parameters_are_rejected() {
     assert!(p.validate().unwrap_err().to_string().contains("band"));
     p.band = (0.0, 6.0);
     assert!(p.validate().is_err());
+    p.band = (4.0, 6.0);
+    for bad in [-1.0, f64::NAN, 1.0e4] {
+        p.sigma = bad;
+        assert!(p.validate().unwrap_err().to_string().contains("sigma"));
+    }
+    p.sigma = phasemag::magnify::MAX_SIGMA;
+    p.validate().unwrap();
 }
 
 #[test]

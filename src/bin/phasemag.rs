@@ -103,7 +103,7 @@ struct MagnifyArgs {
     keep_highpass: bool,
     #[command(flatten)]
     pad: PadArgs,
-    /// Amplitude-weighted phase blur σ in pixels of each band (0 = off).
+    /// Amplitude-weighted phase blur σ in pixels of each band (0 = off, at most 1000).
     #[arg(long, default_value_t = 0.0, help_heading = "Magnification")]
     sigma: f64,
     /// Temporal filter.

@@ -117,10 +117,13 @@ impl MagnifyParams {
             }
         }
         validate_band(self.fps, self.band.0, self.band.1)?;
-        if !(self.sigma.is_finite() && self.sigma >= 0.0) {
+        if !(self.sigma.is_finite() && (0.0..=MAX_SIGMA).contains(&self.sigma)) {
             return Err(Error::param(
                 "sigma",
-                format!("blur sigma must be ≥ 0 pixels, got {}", self.sigma),
+                format!(
+                    "blur sigma must be 0 to {MAX_SIGMA} pixels, got {}",
+                    self.sigma
+                ),
             ));
         }
         if let Some(k) = self.pyramid.orientations {
@@ -278,6 +281,9 @@ fn sos_uniform(bw: &Butterworth) -> Vec<[f32; 4]> {
     sos.extend([[0.0; 4]; 2]);
     sos
 }
+
+/// Largest phase-blur σ, pixels of a band (its weights fit a 16 KiB uniform).
+pub const MAX_SIGMA: f64 = 1000.0;
 
 fn gaussian_weights(sigma: f64) -> (usize, Vec<f32>) {
     let radius = (3.0 * sigma).ceil() as usize;
@@ -496,11 +502,17 @@ impl Magnifier {
         )?;
         let blur_setup = if params.sigma > 0.0 {
             let (radius, w) = gaussian_weights(params.sigma);
+            // Four weights to a vec4 (a uniform array's stride is 16 bytes).
+            let wq = (radius + 1).div_ceil(4);
+            let mut packed = vec![[0.0f32; 4]; wq];
+            for (k, &v) in w.iter().enumerate() {
+                packed[k / 4][k % 4] = v;
+            }
             let acc = [
                 Access::Read,
                 Access::ReadWrite,
                 Access::ReadWrite,
-                Access::Read,
+                Access::Uniform,
                 Access::Uniform,
             ];
             let mk = |mode: u32| {
@@ -510,13 +522,14 @@ impl Magnifier {
                     &[
                         Const::U32("MODE", mode),
                         Const::U32("RADIUS", radius as u32),
+                        Const::U32("WQ", wq as u32),
                         Const::U32("WG_X", WG_X),
                     ],
                     shaders::BLUR,
                     &acc,
                 )
             };
-            Some(((mk(0)?, mk(1)?), gpu.buffer_from("blur weights", &w)?))
+            Some(((mk(0)?, mk(1)?), gpu.buffer_from("blur weights", &packed)?))
         } else {
             None
         };
