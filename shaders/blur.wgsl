@@ -2,11 +2,13 @@
 // dphi <- blur(dphi * w) / blur(w), w = |c| + 1e-12. Separable Gaussian over +-RADIUS with
 // circular borders (cropped bands are periodic; Wadhwa et al. use imfilter 'circular').
 // MODE 0: horizontal pass, (dphi*|c|, |c|) -> tmp.   MODE 1: vertical pass, tmp -> dphi.
-// Host-supplied constants: MODE, RADIUS, WG_X, WQ = ceil((RADIUS + 1) / 4). The weights are a
-// uniform, four to a vec4 (every lane reads the same tap; llvmpipe loads a storage buffer lane
-// by lane even then), and the circular index wraps with a compare (an integer `%` per tap is a
-// scalar division per lane on a CPU adapter); the `%` runs only where a tap leaves the band
-// twice over (RADIUS ≥ the band's side).
+// Each invocation computes OUT consecutive outputs along the pass's direction from the
+// 2·RADIUS + OUT inputs they share (on llvmpipe every storage access is a loop over the lanes,
+// so loads are the cost). The weights are a uniform, four to a vec4, zero beyond RADIUS
+// (every lane reads the same tap; llvmpipe loads a storage buffer lane by lane even then). The
+// circular index wraps with a compare where the taps stay within one period
+// (RADIUS + OUT ≤ the side), else with an integer `%`.
+// Host-supplied constants: MODE, RADIUS, OUT, WQ = ceil((RADIUS + OUT) / 4), WG_X.
 
 struct BlurParams {
     hb: u32,
@@ -21,64 +23,84 @@ struct BlurParams {
 @group(0) @binding(3) var<uniform> weights: array<vec4<f32>, WQ>;
 @group(0) @binding(4) var<uniform> bl: BlurParams;
 
+fn weight(k: u32) -> f32 {
+    return weights[k >> 2u][k & 3u];
+}
+
 // (x + d) mod len for x in [0, len) and |d| < len: one compare each way, no division.
-fn wrap_near(x: i32, d: i32, len: i32) -> u32 {
+fn wrap_near(x: i32, d: i32, len: i32) -> i32 {
     var y = x + d;
     y = select(y, y + len, y < 0);
     y = select(y, y - len, y >= len);
-    return u32(y);
+    return y;
 }
 
 // (x + d) mod len for any d.
-fn wrap_far(x: i32, d: i32, len: i32) -> u32 {
-    return u32(((x + d) % len + len) % len);
+fn wrap_far(x: i32, d: i32, len: i32) -> i32 {
+    return ((x + d) % len + len) % len;
 }
 
-fn tap_near(d: i32, base: u32, i: i32, j: i32) -> vec2<f32> {
+// Input at position p (already wrapped) along the pass's direction of line `line`.
+fn input(base: u32, line: u32, p: i32) -> vec2<f32> {
     if (MODE == 0u) {
-        let idx = base + u32(i) * bl.wb + wrap_near(j, d, i32(bl.wb));
+        let idx = base + line * bl.wb + u32(p);
         let a = length(coef[idx]) + 1e-12;
         return vec2<f32>(dphi[idx] * a, a);
     }
-    return tmp[base + wrap_near(i, d, i32(bl.hb)) * bl.wb + u32(j)];
-}
-
-fn tap_far(d: i32, base: u32, i: i32, j: i32) -> vec2<f32> {
-    if (MODE == 0u) {
-        let idx = base + u32(i) * bl.wb + wrap_far(j, d, i32(bl.wb));
-        let a = length(coef[idx]) + 1e-12;
-        return vec2<f32>(dphi[idx] * a, a);
-    }
-    return tmp[base + wrap_far(i, d, i32(bl.hb)) * bl.wb + u32(j)];
+    return tmp[base + u32(p) * bl.wb + line];
 }
 
 @compute @workgroup_size(WG_X)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>) {
     let flat = gid.x + gid.y * (bl.grid_x * WG_X);
-    let area = bl.hb * bl.wb;
-    if (flat >= area * bl.k) {
+    // Lines run across the pass (rows for MODE 0, columns for MODE 1); each has `blocks`
+    // blocks of OUT outputs.
+    var len: u32;
+    var lines: u32;
+    if (MODE == 0u) {
+        len = bl.wb;
+        lines = bl.hb;
+    } else {
+        len = bl.hb;
+        lines = bl.wb;
+    }
+    let blocks = (len + OUT - 1u) / OUT;
+    let per_image = lines * blocks;
+    if (flat >= per_image * bl.k) {
         return;
     }
-    let base = (flat / area) * area;
-    let e = flat % area;
-    let i = i32(e / bl.wb);
-    let j = i32(e % bl.wb);
-    // The side the taps run along: wrapping without a division needs RADIUS < side.
-    var acc = tap_near(0, base, i, j) * weights[0].x;
-    if (RADIUS < select(bl.hb, bl.wb, MODE == 0u)) {
-        for (var k = 1u; k <= RADIUS; k++) {
-            let w = weights[k >> 2u][k & 3u];
-            acc += w * (tap_near(i32(k), base, i, j) + tap_near(-i32(k), base, i, j));
+    let img = flat / per_image;
+    let r = flat - img * per_image;
+    let line = r / blocks;
+    let p0 = i32((r - line * blocks) * OUT);
+    let base = img * bl.hb * bl.wb;
+    var acc: array<vec2<f32>, OUT>;
+    for (var o = 0u; o < OUT; o++) {
+        acc[o] = vec2<f32>(0.0, 0.0);
+    }
+    let near = RADIUS + OUT <= len;
+    for (var t = 0u; t < 2u * RADIUS + OUT; t++) {
+        let d = i32(t) - i32(RADIUS);
+        var p: i32;
+        if (near) {
+            p = wrap_near(p0, d, i32(len));
+        } else {
+            p = wrap_far(p0, d, i32(len));
         }
-    } else {
-        for (var k = 1u; k <= RADIUS; k++) {
-            let w = weights[k >> 2u][k & 3u];
-            acc += w * (tap_far(i32(k), base, i, j) + tap_far(-i32(k), base, i, j));
+        let v = input(base, line, p);
+        // Output o sits at p0 + o: this input is at offset d - o from it.
+        for (var o = 0u; o < OUT; o++) {
+            acc[o] += weight(u32(abs(d - i32(o)))) * v;
         }
     }
-    if (MODE == 0u) {
-        tmp[flat] = acc;
-    } else {
-        dphi[flat] = acc.x / acc.y;
+    for (var o = 0u; o < OUT; o++) {
+        let q = u32(p0) + o;
+        if (q < len) {
+            if (MODE == 0u) {
+                tmp[base + line * bl.wb + q] = acc[o];
+            } else {
+                dphi[base + q * bl.wb + line] = acc[o].x / acc[o].y;
+            }
+        }
     }
 }

@@ -145,7 +145,8 @@ fn element_shaders_validate() {
         let c = [
             Const::U32("MODE", mode),
             Const::U32("RADIUS", 6),
-            Const::U32("WQ", 2),
+            Const::U32("WQ", 4),
+            Const::U32("OUT", 8),
             Const::U32("WG_X", 64),
         ];
         check("blur", &c, &[sh::COMPLEX, sh::BLUR]);

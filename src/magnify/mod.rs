@@ -213,7 +213,8 @@ struct LevelState {
     phase_groups: [u32; 3],
     amp_binds: Vec<Bindings>,
     blur_binds: Option<(Bindings, Bindings)>,
-    blur_groups: [u32; 3],
+    /// Dispatch sizes of the horizontal and vertical blur passes.
+    blur_groups: [[u32; 3]; 2],
     _keep: Vec<GpuBuffer>,
 }
 
@@ -284,6 +285,9 @@ fn sos_uniform(bw: &Butterworth) -> Vec<[f32; 4]> {
 
 /// Largest phase-blur σ, pixels of a band (its weights fit a 16 KiB uniform).
 pub const MAX_SIGMA: f64 = 1000.0;
+
+/// Outputs per invocation of the blur kernel (they share their inputs).
+const BLUR_OUT: usize = 8;
 
 fn gaussian_weights(sigma: f64) -> (usize, Vec<f32>) {
     let radius = (3.0 * sigma).ceil() as usize;
@@ -502,8 +506,9 @@ impl Magnifier {
         )?;
         let blur_setup = if params.sigma > 0.0 {
             let (radius, w) = gaussian_weights(params.sigma);
-            // Four weights to a vec4 (a uniform array's stride is 16 bytes).
-            let wq = (radius + 1).div_ceil(4);
+            // Four weights to a vec4 (a uniform array's stride is 16 bytes), zeros up to
+            // RADIUS + BLUR_OUT - 1 (the blocked kernel reads that far).
+            let wq = (radius + BLUR_OUT).div_ceil(4);
             let mut packed = vec![[0.0f32; 4]; wq];
             for (k, &v) in w.iter().enumerate() {
                 packed[k / 4][k % 4] = v;
@@ -523,6 +528,7 @@ impl Magnifier {
                         Const::U32("MODE", mode),
                         Const::U32("RADIUS", radius as u32),
                         Const::U32("WQ", wq as u32),
+                        Const::U32("OUT", BLUR_OUT as u32),
                         Const::U32("WG_X", WG_X),
                     ],
                     shaders::BLUR,
@@ -644,20 +650,29 @@ impl Magnifier {
                 )?);
                 keep.push(ap);
             }
+            let mut blur_groups = [[0u32; 3]; 2];
             let blur_binds = match &blur_setup {
                 Some(((k0, k1), weights)) => {
                     let tmp = gpu.buffer("blur scratch", (n * 8) as u64)?;
-                    let bp = gpu.buffer_from(
-                        "blur params",
-                        &[BlurParams {
-                            hb: shape.height as u32,
-                            wb: shape.width as u32,
-                            k: shape.count() as u32,
-                            grid_x: gx,
-                        }],
-                    )?;
-                    let bind = |k: &Kernel| {
-                        gpu.bind(
+                    let (hb, wb, kk) = (shape.height, shape.width, shape.count());
+                    // Horizontal: hb lines of wb; vertical: wb lines of hb; BLUR_OUT per
+                    // invocation along the line.
+                    let mut bind = |mode: usize, k: &Kernel| -> Result<Bindings> {
+                        let len = if mode == 0 { wb } else { hb };
+                        let lines = if mode == 0 { hb } else { wb };
+                        let inv = (kk * lines * len.div_ceil(BLUR_OUT)) as u64;
+                        let (groups, gx) = gpu.grid(inv.div_ceil(WG_X as u64))?;
+                        blur_groups[mode] = groups;
+                        let bp = gpu.buffer_from(
+                            "blur params",
+                            &[BlurParams {
+                                hb: hb as u32,
+                                wb: wb as u32,
+                                k: kk as u32,
+                                grid_x: gx,
+                            }],
+                        )?;
+                        let b = gpu.bind(
                             k,
                             [
                                 coef.into(),
@@ -666,11 +681,12 @@ impl Magnifier {
                                 weights.into(),
                                 (&bp).into(),
                             ],
-                        )
+                        )?;
+                        keep.push(bp);
+                        Ok(b)
                     };
-                    let (b0, b1) = (bind(k0)?, bind(k1)?);
+                    let (b0, b1) = (bind(0, k0)?, bind(1, k1)?);
                     keep.push(tmp);
-                    keep.push(bp);
                     Some((b0, b1))
                 }
                 None => None,
@@ -684,7 +700,7 @@ impl Magnifier {
                 phase_groups,
                 amp_binds,
                 blur_binds,
-                blur_groups: phase_groups,
+                blur_groups,
                 _keep: keep,
             });
         }
@@ -862,8 +878,8 @@ impl Magnifier {
             b.stage("phase: blur");
             for (_, s) in self.active_groups() {
                 let (b0, b1) = s.blur_binds.as_ref().expect("blur bindings");
-                b.dispatch(k0, b0, s.blur_groups);
-                b.dispatch(k1, b1, s.blur_groups);
+                b.dispatch(k0, b0, s.blur_groups[0]);
+                b.dispatch(k1, b1, s.blur_groups[1]);
             }
         }
     }
