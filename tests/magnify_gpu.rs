@@ -496,3 +496,95 @@ fn buffer_ledger_counts_held_device_memory() {
     );
     assert!(g.buffer_bytes().peak >= base + held);
 }
+
+/// The amplitude-weighted phase blur equals a CPU f64 blur of the same unblurred phase:
+/// `blur(φ·a) / blur(a)`, `a = |c| + 1e-12`, separable Gaussian of σ with circular borders, per
+/// band image. σ = 1, 2 and 5 px at 64×96 (half-octave, ideal 4-6 Hz) run both the
+/// division-free wrap (radius + 8 ≤ side) and the `%` one (the coarse levels). The unblurred
+/// phase and the coefficients come from a magnifier with σ = 0 on the same frames. Tolerance:
+/// max |error| ≤ 1e-5 · max |φ| + 1e-7 rad per group.
+#[test]
+fn phase_blur_matches_cpu() {
+    let Some(g) = gpu() else { return };
+    let fft = engine(Execution::Passes);
+    let (h, w, t_len, fs) = (64, 96, 16, 64.0);
+    let frames: Vec<Vec<f32>> = moving_clip(h, w, t_len, fs, 5.0, 0.3)
+        .iter()
+        .map(|f| to_f32(f))
+        .collect();
+    let run = |sigma: f64| -> Magnifier {
+        let mut p = params(Pyramid::HalfOctave, fs, (4.0, 6.0), 8.0);
+        p.sigma = sigma;
+        let mut mag = Magnifier::new(g, &fft, h, w, &p, t_len).unwrap();
+        mag.set_reference(g, &frames[0]).unwrap();
+        for (t, f) in frames.iter().enumerate() {
+            mag.analyse(g, t, f).unwrap();
+        }
+        for (t, f) in frames.iter().enumerate().take(6) {
+            mag.push(g, t, f).unwrap();
+        }
+        mag
+    };
+    let plain = run(0.0);
+    let shapes = plain.pyramid().shapes();
+    let (mut near, mut far) = (false, false);
+    for sigma in [1.0f64, 2.0, 5.0] {
+        let blurred = run(sigma);
+        let radius = (3.0 * sigma).ceil() as i64;
+        let wt: Vec<f64> = (0..=radius)
+            .map(|d| (-((d * d) as f64) / (2.0 * sigma * sigma)).exp())
+            .collect();
+        for (l, s) in shapes.iter().enumerate() {
+            let phi = plain
+                .read_filtered_phase(g, l)
+                .unwrap()
+                .expect("ideal: stored");
+            let c = plain.read_coefficients(g, l).unwrap();
+            let got = blurred.read_filtered_phase(g, l).unwrap().expect("stored");
+            let (hb, wb) = (s.height as i64, s.width as i64);
+            near |= radius + 8 <= hb.min(wb);
+            far |= radius + 8 > hb.min(wb);
+            let area = (hb * wb) as usize;
+            let mut worst = 0.0f64;
+            let peak = phi.iter().fold(0.0f64, |m, &v| m.max((v as f64).abs()));
+            for img in 0..s.count() {
+                let at = |i: i64, j: i64| {
+                    img * area + (i.rem_euclid(hb) * wb + j.rem_euclid(wb)) as usize
+                };
+                let amp = |k: usize| (c[k][0] as f64).hypot(c[k][1] as f64) + 1e-12;
+                // Horizontal pass: (Σ w·φ·a, Σ w·a) per pixel; then vertical, then the ratio.
+                let mut hx = vec![(0.0f64, 0.0f64); area];
+                for i in 0..hb {
+                    for j in 0..wb {
+                        let mut acc = (0.0, 0.0);
+                        for d in -radius..=radius {
+                            let k = at(i, j + d);
+                            let wd = wt[d.unsigned_abs() as usize];
+                            acc.0 += wd * phi[k] as f64 * amp(k);
+                            acc.1 += wd * amp(k);
+                        }
+                        hx[(i * wb + j) as usize] = acc;
+                    }
+                }
+                for i in 0..hb {
+                    for j in 0..wb {
+                        let mut acc = (0.0, 0.0);
+                        for d in -radius..=radius {
+                            let v = hx[((i + d).rem_euclid(hb) * wb + j) as usize];
+                            let wd = wt[d.unsigned_abs() as usize];
+                            acc.0 += wd * v.0;
+                            acc.1 += wd * v.1;
+                        }
+                        let k = at(i, j);
+                        worst = worst.max((got[k] as f64 - acc.0 / acc.1).abs());
+                    }
+                }
+            }
+            assert!(
+                worst <= 1e-5 * peak + 1e-7,
+                "sigma {sigma}, group {l} ({hb}×{wb}): max error {worst:.3e} rad, peak {peak:.3e}"
+            );
+        }
+    }
+    assert!(near && far, "both wraps exercised");
+}

@@ -215,6 +215,8 @@ struct LevelState {
     blur_binds: Option<(Bindings, Bindings)>,
     /// Dispatch sizes of the horizontal and vertical blur passes.
     blur_groups: [[u32; 3]; 2],
+    /// The filtered phase (4 bytes where the phase update is fused and it is never written).
+    dphi: GpuBuffer,
     _keep: Vec<GpuBuffer>,
 }
 
@@ -692,9 +694,9 @@ impl Magnifier {
                 None => None,
             };
             collapse_ffts.push(amp_ffts);
-            keep.push(dphi);
             levels.push(LevelState {
                 shape,
+                dphi,
                 refc,
                 phase_bind,
                 phase_groups,
@@ -1074,6 +1076,18 @@ impl Magnifier {
     pub fn read_coefficients(&self, gpu: &Gpu, l: usize) -> Result<Vec<[f32; 2]>> {
         let n = self.levels[l].shape.coefficients();
         gpu.read(self.pyr.coefficients(l), 0, n)
+    }
+
+    /// The filtered phase of every coefficient of level `l` after the last frame: band-passed
+    /// phase difference to the reference, radians, blurred when `sigma > 0` (layout of
+    /// [`Magnifier::read_coefficients`]). `None` where the phase update runs inside the
+    /// collapse's first pass and is never stored.
+    pub fn read_filtered_phase(&self, gpu: &Gpu, l: usize) -> Result<Option<Vec<f32>>> {
+        if self.phase_fused[l] {
+            return Ok(None);
+        }
+        let n = self.levels[l].shape.coefficients();
+        gpu.read(&self.levels[l].dphi, 0, n).map(Some)
     }
 
     /// Frames pushed so far.
