@@ -587,7 +587,7 @@ impl Magnifier {
                 }],
             )?;
             let coef = pyr.coefficients(l);
-            let mut keep = vec![state, pp];
+            let mut keep = Vec::new();
             let mut amp_params = Vec::new();
             let mut amp_ffts = Vec::new();
             for &alpha in &params.alphas {
@@ -610,7 +610,7 @@ impl Magnifier {
                 let amplified = if streaming_fusion {
                     Amplified::Streaming(PhaseAmpBuffers {
                         amp,
-                        state: &keep[0],
+                        state: &state,
                         sos: &sos_buf,
                         nsec: nsec as u32,
                         f16_state,
@@ -631,11 +631,11 @@ impl Magnifier {
                 [
                     coef.into(),
                     (&refc).into(),
-                    (&keep[0]).into(),
+                    (&state).into(),
                     (&dphi).into(),
                     (&sos_buf).into(),
                     (&bintw).into(),
-                    (&keep[1]).into(),
+                    (&pp).into(),
                 ],
             )?;
             let mut amp_binds = Vec::new();
@@ -694,6 +694,8 @@ impl Magnifier {
                 None => None,
             };
             collapse_ffts.push(amp_ffts);
+            keep.push(state);
+            keep.push(pp);
             levels.push(LevelState {
                 shape,
                 dphi,
