@@ -148,3 +148,68 @@ fn slurm_job_array_equals_single_run() {
     );
     assert!(worst <= 1e-3, "{worst}");
 }
+
+/// An ideal-filter shard whose state needs several passes over band groups (a small
+/// `--max-state-mib`) gives the same 16-bit frames as those frames of the whole run.
+#[test]
+fn ideal_shard_in_several_passes_equals_whole_run() {
+    if common::gpu().is_none() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let s = tmp.path().join("in");
+    pm().args(["synth", s.to_str().unwrap()])
+        .args(["--width", "128", "--height", "96", "--box", "40"])
+        .args(["--frames", "40", "--fps", "25", "--freq", "5", "--p2p", "2"])
+        .assert()
+        .success();
+    let base = [
+        "--alpha",
+        "5",
+        "--band",
+        "4,6",
+        "--temporal",
+        "ideal",
+        "--max-state-mib",
+        "3",
+    ];
+    let whole = tmp.path().join("whole");
+    let out = pm()
+        .arg("magnify")
+        .arg(&s)
+        .arg("-o")
+        .arg(&whole)
+        .args(base)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("passes over band groups"),
+        "the state budget must force several passes: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let part = tmp.path().join("part");
+    let out = pm()
+        .arg("magnify")
+        .arg(&s)
+        .arg("-o")
+        .arg(&part)
+        .args(base)
+        .args(["--frames", "10..20"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for t in 10..20 {
+        assert_eq!(frame(&whole, t), frame(&part, t), "frame {t}");
+    }
+    assert!(!part.join("frame_000009.png").exists());
+    assert!(!part.join("frame_000020.png").exists());
+}

@@ -303,14 +303,13 @@ fn magnify_in_passes(
             pb.inc(1);
         }
         pb.finish_and_clear();
-        let pb = progress(
-            frames as u64,
-            &format!("pass {}/{} b", pi + 1, passes.len()),
-        );
-        for t in 0..frames {
+        // Pass b synthesises each frame from the bins of pass a alone: only the shard's frames
+        // are needed, and the accumulator is indexed from the shard's first frame.
+        let pb = progress(kept as u64, &format!("pass {}/{} b", pi + 1, passes.len()));
+        for t in range.clone() {
             let outs = mag.push(gpu, t, &read(t)?.luma())?;
             for (a, o) in outs.into_iter().enumerate() {
-                for (x, y) in acc[t * na + a].iter_mut().zip(o) {
+                for (x, y) in acc[(t - range.start) * na + a].iter_mut().zip(o) {
                     *x += y;
                 }
             }
