@@ -5,7 +5,7 @@
 // r = wrap(arg(c * conj(c_r)) + g . d_prev). The normal equations of min sum w (r + g . dd)^2
 // need five sums per band image, which one workgroup per image reduces:
 // out[5k ..] = (sum w gx^2, sum w gx gy, sum w gy^2, sum w gx r, sum w gy r).
-// Host-supplied constants: WG.
+// Host-supplied constants: WG (host struct: track::phase::TrackParams).
 
 struct TrackParams {
     hb: u32,
@@ -22,10 +22,8 @@ struct TrackParams {
     pad1: u32,
 }
 
-@group(0) @binding(0) var<storage, read> coef: array<vec2<f32>>;
-@group(0) @binding(1) var<storage, read> refc: array<vec2<f32>>;
-@group(0) @binding(2) var<storage, read_write> sums: array<f32>;
-@group(0) @binding(3) var<uniform> tp: TrackParams;
+// Bindings (declared by track::phase): coef (current band group), refc (the reference's),
+// sums (five per band image), tp (TrackParams).
 
 const PI: f32 = 3.14159265358979;
 var<workgroup> red: array<array<f32, 5>, WG>;

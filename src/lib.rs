@@ -28,6 +28,7 @@ pub mod frame;
 pub mod gpu;
 pub mod magnify;
 pub mod metrics;
+pub mod phase;
 pub mod pyramid;
 pub mod shaders;
 pub mod study;

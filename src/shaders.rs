@@ -1,67 +1,43 @@
 //! WGSL sources, embedded at build time, and their composition.
 //!
-//! Each kernel family is one `.wgsl` file under `shaders/`; shared snippets (complex arithmetic,
-//! small DFTs, parameter structs) live in `shaders/common/`. A kernel is specialised by
-//! prepending `const` declarations (sizes, radices, direction) to its snippets and body, so the
-//! driver sees literal sizes and can unroll loops and keep small arrays in registers.
+//! Each kernel family is one `.wgsl` file under `shaders/` (by stage: `shaders/pyramid/`,
+//! `shaders/phase/`); shared snippets (complex arithmetic, the FFT layout) live in
+//! `shaders/common/`. Snippets hold functions and structs only: no bindings and no markers.
+//! A kernel is composed from `const` declarations (sizes, radices, direction), snippets and
+//! generated functions, with its bindings declared by name ([`crate::gpu::KernelSource`]) and
+//! checked by naga reflection ([`check_bindings`]); the driver sees literal sizes and can
+//! unroll loops and keep small arrays in registers.
 
-/// Complex arithmetic on `vec2<f32>`.
+/// Complex arithmetic on `vec2<f32>` (and pairs of them as `vec4<f32>`).
 pub const COMPLEX: &str = include_str!("../shaders/common/complex.wgsl");
-/// Small in-register DFTs (radices 2, 3, 4, 5, 7, 8, 16).
-pub const DFT: &str = include_str!("../shaders/common/dft.wgsl");
-/// Layout of a batched transform (`FftLayout`).
+/// Layout of a batched transform (`FftLayout`, `fft_base`, `divmod_small`).
 pub const FFT_PARAMS: &str = include_str!("../shaders/common/fft_params.wgsl");
-/// One Stockham pass through global memory.
-pub const FFT_PASS: &str = include_str!("../shaders/fft_pass.wgsl");
-/// A whole FFT in workgroup memory.
-pub const FFT_WG: &str = include_str!("../shaders/fft_wg.wgsl");
-/// Spectrum ↔ cropped bands of a pyramid level.
-pub const BAND: &str = include_str!("../shaders/band.wgsl");
-/// Band layout in the full spectrum (`BandParams`, `band_full_index`).
-pub const BAND_INDEX: &str = include_str!("../shaders/common/band_index.wgsl");
-/// Band load / accumulate hooks of the fused FFT passes.
-pub const FFT_BAND_IO: &str = include_str!("../shaders/fft_band_io.wgsl");
-/// [`FFT_BAND_IO`]'s load for passes that take two butterflies per invocation.
-pub const FFT_BAND_IO_PAIR: &str = include_str!("../shaders/fft_band_io_pair.wgsl");
-/// [`FFT_BAND_IO`]'s accumulate for column passes that take two columns per invocation.
-pub const FFT_BAND_ACC_PAIR: &str = include_str!("../shaders/fft_band_acc_pair.wgsl");
-/// Full-frame load, residual and store around the pyramid.
-pub const FRAME: &str = include_str!("../shaders/frame.wgsl");
-/// Phase difference, Butterworth IIR, ideal-filter accumulation and synthesis.
-pub const PHASE: &str = include_str!("../shaders/phase.wgsl");
-/// The ideal filter's bin twiddles for [`PHASE`] as a uniform (binding 5; needs `NBINS_U`).
-pub const BINTW_UNIFORM: &str = include_str!("../shaders/common/bintw_uniform.wgsl");
-/// [`BINTW_UNIFORM`] as a storage buffer, for bin counts beyond the uniform binding.
-pub const BINTW_STORAGE: &str = include_str!("../shaders/common/bintw_storage.wgsl");
-/// Temporal-filter state in f32 (accessors used by [`PHASE`]; binding 2, see
-/// [`state_at_binding`]).
-pub const STATE_F32: &str = include_str!("../shaders/common/state_f32.wgsl");
-/// Temporal-filter state packed as binary16 pairs (accessors used by [`PHASE`]).
-pub const STATE_F16: &str = include_str!("../shaders/common/state_f16.wgsl");
-/// Butterworth state in f32 read two coefficients at a time (the pair passes).
-pub const STATE_PAIR_F32: &str = include_str!("../shaders/common/state_pair_f32.wgsl");
-/// Butterworth state in binary16 read two coefficients at a time (the pair passes).
-pub const STATE_PAIR_F16: &str = include_str!("../shaders/common/state_pair_f16.wgsl");
-/// Amplification of the band-passed phase.
-pub const AMPLIFY: &str = include_str!("../shaders/amplify.wgsl");
-/// `amplified(c, r, dphi, alpha)`, shared by [`AMPLIFY`] and [`FFT_AMPLIFY_IO`].
-pub const AMPLIFY_FN: &str = include_str!("../shaders/common/amplify_fn.wgsl");
-/// `phase_diff` and `butterworth_step`, shared by [`PHASE`] and [`FFT_PHASE_IO`].
-pub const PHASE_FN: &str = include_str!("../shaders/common/phase_fn.wgsl");
-/// Phase, Butterworth and amplification hook of the collapse's first fused FFT pass.
-pub const FFT_PHASE_IO: &str = include_str!("../shaders/fft_phase_io.wgsl");
-/// [`FFT_PHASE_IO`] for passes that take two butterflies per invocation.
-pub const FFT_PHASE_IO_PAIR: &str = include_str!("../shaders/fft_phase_io_pair.wgsl");
-/// Amplification hook of the collapse's first fused FFT pass.
-pub const FFT_AMPLIFY_IO: &str = include_str!("../shaders/fft_amplify_io.wgsl");
-/// [`FFT_AMPLIFY_IO`] for passes that take two butterflies per invocation.
-pub const FFT_AMPLIFY_IO_PAIR: &str = include_str!("../shaders/fft_amplify_io_pair.wgsl");
+/// Band layout in the full spectrum (`BandParams`, `band_row`, `band_col`).
+pub const BAND_INDEX: &str = include_str!("../shaders/pyramid/band_index.wgsl");
+/// Full-frame helpers around the pyramid (`FrameParams`, padding).
+pub const FRAME: &str = include_str!("../shaders/pyramid/frame.wgsl");
+/// The collapse's accumulate as its own kernel (where a transform cannot take it as a hook).
+pub const BAND_ACCUMULATE: &str = include_str!("../shaders/pyramid/band_accumulate.wgsl");
+/// `phase_diff` and `PhaseParams`.
+pub const PHASE_DIFF: &str = include_str!("../shaders/phase/phase_diff.wgsl");
+/// `butterworth_step`.
+pub const BUTTERWORTH: &str = include_str!("../shaders/phase/butterworth.wgsl");
+/// `butterworth_step2` (two coefficients).
+pub const BUTTERWORTH_PAIR: &str = include_str!("../shaders/phase/butterworth_pair.wgsl");
+/// `ideal_synth` (the ideal filter's synthesis).
+pub const IDEAL: &str = include_str!("../shaders/phase/ideal.wgsl");
+/// `ideal_synth2` (two coefficients).
+pub const IDEAL_PAIR: &str = include_str!("../shaders/phase/ideal_pair.wgsl");
+/// `ideal_accumulate` (the ideal filter's analysis).
+pub const IDEAL_ACCUMULATE: &str = include_str!("../shaders/phase/ideal_accumulate.wgsl");
+/// `ideal_accumulate2` (two coefficients).
+pub const IDEAL_ACCUMULATE_PAIR: &str = include_str!("../shaders/phase/ideal_accumulate_pair.wgsl");
+/// `amplified` and `AmpParams`.
+pub const AMPLIFY: &str = include_str!("../shaders/phase/amplify.wgsl");
 /// Amplitude-weighted Gaussian blur of the filtered phase.
-pub const BLUR: &str = include_str!("../shaders/blur.wgsl");
+pub const BLUR: &str = include_str!("../shaders/phase/blur.wgsl");
 /// Phase-based displacement sums over a region of interest.
 pub const PHASE_TRACK: &str = include_str!("../shaders/phase_track.wgsl");
-/// Bluestein chirp steps.
-pub const FFT_BLUESTEIN: &str = include_str!("../shaders/fft_bluestein.wgsl");
 
 /// A `const` value to prepend.
 #[derive(Clone, Debug)]
@@ -97,20 +73,6 @@ pub fn compose(consts: &[Const], parts: &[&str]) -> String {
     s
 }
 
-/// A state snippet ([`STATE_F32`], [`STATE_F16`] or their pair forms) with its buffer at
-/// `binding` instead of 2.
-pub fn state_at_binding(snippet: &str, binding: u32) -> String {
-    const DECL: &str = "@group(0) @binding(2) var<storage, read_write> state";
-    assert!(
-        snippet.contains(DECL),
-        "state snippet lost its binding-2 declaration"
-    );
-    snippet.replace(
-        DECL,
-        &format!("@group(0) @binding({binding}) var<storage, read_write> state"),
-    )
-}
-
 /// Validate a WGSL module with naga; the error names the kernel and is rendered with the
 /// offending source line.
 pub fn validate(label: &str, source: &str) -> Result<naga::Module, String> {
@@ -124,4 +86,94 @@ pub fn validate(label: &str, source: &str) -> Result<naga::Module, String> {
         .validate(&module)
         .map_err(|e| format!("{label}: validation error:\n{}", e.emit_to_string(source)))?;
     Ok(module)
+}
+
+/// Check a composed kernel's bindings by naga reflection: the module validates; its bindings
+/// are exactly the declared ones (group 0, in order, by name, in the declared address space);
+/// the entry point `main` uses every one of them; read-write storage is written and read-only
+/// storage and uniforms are read. A composition that left a hook uncalled or bound a buffer
+/// under the wrong name fails here with the kernel's label.
+pub fn check_bindings(src: &crate::gpu::KernelSource) -> Result<(), String> {
+    use crate::gpu::Access;
+    let wgsl = src.wgsl();
+    let module = naga::front::wgsl::parse_str(&wgsl).map_err(|e| {
+        format!(
+            "{}: WGSL parse error:\n{}",
+            src.label,
+            e.emit_to_string(&wgsl)
+        )
+    })?;
+    let mut validator = naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::all(),
+    );
+    let info = validator.validate(&module).map_err(|e| {
+        format!(
+            "{}: validation error:\n{}",
+            src.label,
+            e.emit_to_string(&wgsl)
+        )
+    })?;
+    let ep = module
+        .entry_points
+        .iter()
+        .position(|e| e.name == "main")
+        .ok_or_else(|| format!("{}: no entry point main", src.label))?;
+    let uses = info.get_entry_point(ep);
+    let mut seen = vec![false; src.bindings.len()];
+    for (h, g) in module.global_variables.iter() {
+        let Some(rb) = &g.binding else { continue };
+        let name = g.name.clone().unwrap_or_default();
+        let i = rb.binding as usize;
+        let decl = src
+            .bindings
+            .get(i)
+            .filter(|d| rb.group == 0 && d.name == name)
+            .ok_or_else(|| {
+                format!(
+                    "{}: binding ({}, {}) {name} is not the declared one",
+                    src.label, rb.group, rb.binding
+                )
+            })?;
+        seen[i] = true;
+        let space_ok = match (decl.access, g.space) {
+            (Access::Uniform, naga::AddressSpace::Uniform) => true,
+            (Access::Read, naga::AddressSpace::Storage { access }) => {
+                !access.contains(naga::StorageAccess::STORE)
+            }
+            (Access::ReadWrite, naga::AddressSpace::Storage { access }) => {
+                access.contains(naga::StorageAccess::STORE)
+            }
+            _ => false,
+        };
+        if !space_ok {
+            return Err(format!(
+                "{}: binding {name} is not declared {:?}",
+                src.label, decl.access
+            ));
+        }
+        let u = uses[h];
+        let used = match decl.access {
+            Access::ReadWrite => u.contains(naga::valid::GlobalUse::WRITE),
+            _ => u.contains(naga::valid::GlobalUse::READ),
+        };
+        if !used {
+            return Err(format!(
+                "{}: main does not {} binding {name}",
+                src.label,
+                if decl.access == Access::ReadWrite {
+                    "write"
+                } else {
+                    "read"
+                }
+            ));
+        }
+    }
+    if let Some(i) = seen.iter().position(|s| !s) {
+        return Err(format!(
+            "{}: binding {} is declared but not in the module",
+            src.label, src.bindings[i].name
+        ));
+    }
+    Ok(())
 }

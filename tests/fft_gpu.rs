@@ -83,16 +83,23 @@ fn poison(g: &Gpu, bytes: usize) -> GpuBuffer {
 /// invocation) and as on GPUs (storage twiddles, one column each), and workgroup-memory
 /// transforms.
 fn engines() -> [(Execution, FftEngine); 3] {
-    let e = |x| FftEngine::with_execution(x, x);
+    use phasemag::fft::FftConfig;
+    use phasemag::gpu::AdapterClass;
+    let gpu_passes = FftConfig {
+        rows: Execution::Passes,
+        columns: Execution::Passes,
+        ..FftConfig::for_class(AdapterClass::Gpu)
+    };
     [
         (
             Execution::Passes,
-            e(Execution::Passes)
-                .with_uniform_twiddles(true)
-                .with_paired_passes(true),
+            FftEngine::with_config(FftConfig::for_class(AdapterClass::Cpu)),
         ),
-        (Execution::Passes, e(Execution::Passes)),
-        (Execution::Workgroup, e(Execution::Workgroup)),
+        (Execution::Passes, FftEngine::with_config(gpu_passes)),
+        (
+            Execution::Workgroup,
+            FftEngine::with_config(FftConfig::for_class(AdapterClass::Gpu)),
+        ),
     ]
 }
 

@@ -7,8 +7,9 @@ mod common;
 
 use common::cpu_ref::{self, Params, Temporal as CpuTemporal};
 use common::gpu;
-use phasemag::fft::{Execution, FftEngine};
-use phasemag::magnify::{Magnifier, MagnifyParams, Temporal};
+use phasemag::fft::{Execution, FftConfig, FftEngine};
+use phasemag::gpu::AdapterClass;
+use phasemag::magnify::{Dataflow, EngineConfig, Magnifier, MagnifyParams, Temporal};
 use phasemag::pyramid::{FilterBank, Pyramid, PyramidSpec};
 use phasemag::temporal::Butterworth;
 use std::f64::consts::PI;
@@ -42,13 +43,51 @@ fn psnr(a: &[f32], b: &[f64]) -> f64 {
     10.0 * (1.0 / mse).log10()
 }
 
-/// An engine with `exec` for rows and columns; global passes tuned as on CPU adapters (where
-/// these tests run): twiddles in uniforms, two columns or butterflies per invocation.
-fn engine(exec: Execution) -> FftEngine {
-    let cpu = exec == Execution::Passes;
-    FftEngine::with_execution(exec, exec)
-        .with_uniform_twiddles(cpu)
-        .with_paired_passes(cpu)
+/// An FFT engine and the plan overrides of one execution: global passes tuned as on CPU
+/// adapters with the rows-first fused dataflow (what lavapipe runs), or workgroup-memory
+/// transforms with the GPU's three-dispatch round trip (what GPUs run, forced here).
+struct Engine {
+    fft: FftEngine,
+    config: EngineConfig,
+}
+
+fn engine(exec: Execution) -> Engine {
+    match exec {
+        // The CPU reference is of the unpadded (periodic) frame: Bluestein lengths stay.
+        Execution::Passes => Engine {
+            fft: FftEngine::with_config(FftConfig::for_class(AdapterClass::Cpu)),
+            config: EngineConfig {
+                no_fast_padding: true,
+                ..Default::default()
+            },
+        },
+        Execution::Workgroup => Engine {
+            fft: FftEngine::with_config(FftConfig::for_class(AdapterClass::Gpu)),
+            config: EngineConfig {
+                dataflow: Some(Dataflow::RoundTrip),
+                no_fast_padding: true,
+                ..Default::default()
+            },
+        },
+    }
+}
+
+/// The engine with the phase stage forced into its own kernels (the separate dispatches).
+fn separate(mut e: Engine) -> Engine {
+    e.config.dataflow = Some(Dataflow::Separate);
+    e
+}
+
+fn magnifier(
+    g: &phasemag::gpu::Gpu,
+    e: &Engine,
+    h: usize,
+    w: usize,
+    p: &MagnifyParams,
+    clip: usize,
+) -> Magnifier {
+    let plan = Magnifier::plan(g, &e.fft, h, w, p, clip, &e.config).unwrap();
+    Magnifier::from_plan(g, &e.fft, plan, None, true).unwrap()
 }
 
 /// Both FFT executions: global passes (band crop/multiply and accumulate fused into the first
@@ -61,7 +100,7 @@ fn alpha_zero_round_trip_matches_cpu() {
     }
 }
 
-fn alpha_zero_round_trip(g: &phasemag::gpu::Gpu, fft: &FftEngine, exec: Execution) {
+fn alpha_zero_round_trip(g: &phasemag::gpu::Gpu, fft: &Engine, exec: Execution) {
     for &(h, w) in &[(64usize, 64usize), (97, 131), (500, 1000)] {
         for kind in [Pyramid::Octave, Pyramid::HalfOctave] {
             for keep in [false, true] {
@@ -69,7 +108,7 @@ fn alpha_zero_round_trip(g: &phasemag::gpu::Gpu, fft: &FftEngine, exec: Executio
                 let mut p = params(kind, 30.0, (1.0, 2.0), 0.0);
                 p.keep_highpass = keep;
                 p.temporal = Temporal::Butterworth { order: 1 };
-                let mag = Magnifier::new(g, fft, h, w, &p, 1).unwrap();
+                let mag = magnifier(g, fft, h, w, &p, 1);
                 let out = mag.reconstruct(g, &to_f32(&x)).unwrap();
                 let bank = FilterBank::new(h, w, &PyramidSpec::new(kind)).unwrap();
                 let s = cpu_ref::spectrum(&x, h, w);
@@ -99,13 +138,13 @@ fn moving_clip(h: usize, w: usize, t_len: usize, fs: f64, f: f64, amp: f64) -> V
 
 fn gpu_clip(
     g: &phasemag::gpu::Gpu,
-    fft: &FftEngine,
+    fft: &Engine,
     frames: &[Vec<f64>],
     h: usize,
     w: usize,
     p: &MagnifyParams,
 ) -> Vec<Vec<f32>> {
-    let mut mag = Magnifier::new(g, fft, h, w, p, frames.len()).unwrap();
+    let mut mag = magnifier(g, fft, h, w, p, frames.len());
     mag.set_reference(g, &to_f32(&frames[p.reference])).unwrap();
     if mag.needs_analysis() {
         for (t, f) in frames.iter().enumerate() {
@@ -203,7 +242,7 @@ fn motion(frames: &[Vec<f64>], out: &[Vec<f32>], h: usize, w: usize) -> Vec<f64>
 #[test]
 fn physics_ideal_and_butterworth() {
     let Some(g) = gpu() else { return };
-    let fft = FftEngine::new(g);
+    let fft = engine(Execution::Passes);
     // Ideal: 32 frames at 32 fps, 4 Hz motion (an exact DFT bin), band 3-5 Hz, A = 0.1 px.
     let (h, w, t_len, fs, f, amp) = (64, 64, 32, 32.0, 4.0, 0.1);
     let frames = moving_clip(h, w, t_len, fs, f, amp);
@@ -278,7 +317,6 @@ fn ideal_clip_in_band_group_passes_equals_one_pass() {
     use phasemag::denoise::Denoise;
     use phasemag::frame::Frame;
     use phasemag::magnify::driver::magnify_clip;
-    use phasemag::magnify::plan_group_passes;
     let Some(g) = gpu() else { return };
     let fft = FftEngine::new(g);
     let (h, w, t_len, fs) = (64, 96, 32, 32.0);
@@ -304,17 +342,23 @@ fn ideal_clip_in_band_group_passes_equals_one_pass() {
     };
     let one = run(&p);
     // A budget of the largest band group's state (3 kept DFT bins here) forces several passes.
-    let bank = FilterBank::new(h, w, &p.pyramid).unwrap();
-    let all = plan_group_passes(&bank, &p, t_len, u64::MAX, u64::MAX).unwrap();
-    assert_eq!(all.len(), 1);
-    let largest = phasemag::pyramid::gpu::level_shapes(&bank)
+    let plan = Magnifier::plan(g, &fft, h, w, &p, t_len, &EngineConfig::default()).unwrap();
+    assert_eq!(plan.ideal_passes.len(), 1);
+    let largest = plan
+        .groups
         .iter()
-        .map(|s| s.coefficients() as u64 * 8 * 3)
+        .map(|s| s.shape.coefficients() as u64 * 8 * 3)
         .max()
         .unwrap();
     p.state_budget_bytes = largest;
-    let passes = plan_group_passes(&bank, &p, t_len, p.state_budget_bytes, u64::MAX).unwrap();
-    eprintln!("{} band groups in {} passes", all[0].len(), passes.len());
+    let passes = Magnifier::plan(g, &fft, h, w, &p, t_len, &EngineConfig::default())
+        .unwrap()
+        .ideal_passes;
+    eprintln!(
+        "{} band groups in {} passes",
+        plan.groups.len(),
+        passes.len()
+    );
     assert!(passes.len() >= 2, "{} passes", passes.len());
     let many = run(&p);
     for (a, b) in one.iter().zip(&many) {
@@ -327,20 +371,24 @@ fn ideal_clip_in_band_group_passes_equals_one_pass() {
     }
 }
 
-/// The fused paths (phase, filter update and amplification inside the collapse FFT's first
-/// pass; amplification alone there with several α) against the separate dispatches of the
-/// workgroup-memory execution, which the CPU reference checks above: Butterworth with
-/// attenuate, f16 state, and two α (phase not fused). Tolerance: worst-frame PSNR ≥ 100 dB.
+/// The fused dataflows (the CPU one: phase, filter update and amplification in the collapse's
+/// first row pass; the GPU one: the three-dispatch round trip, with workgroup transforms) against
+/// the separate dispatches (phase stage in its own kernel, the collapse loading the stored
+/// phase) on the same execution: Butterworth with attenuate, f16 state, the ideal filter, and
+/// two α (where both are separate). Tolerance: worst-frame PSNR ≥ 100 dB.
 #[test]
 fn fused_and_separate_dispatches_agree() {
     let Some(g) = gpu() else { return };
     let (h, w, t_len, fs) = (64, 96, 24, 64.0);
     let frames = moving_clip(h, w, t_len, fs, 5.0, 0.3);
-    let fused = engine(Execution::Passes);
-    let separate = FftEngine::with_execution(Execution::Workgroup, Execution::Workgroup);
-    let run = |fft: &FftEngine, p: &MagnifyParams| -> Vec<Vec<f32>> {
-        let mut mag = Magnifier::new(g, fft, h, w, p, t_len).unwrap();
+    let run = |e: &Engine, p: &MagnifyParams| -> Vec<Vec<f32>> {
+        let mut mag = magnifier(g, e, h, w, p, t_len);
         mag.set_reference(g, &to_f32(&frames[0])).unwrap();
+        if mag.needs_analysis() {
+            for (t, f) in frames.iter().enumerate() {
+                mag.analyse(g, t, &to_f32(f)).unwrap();
+            }
+        }
         let mut out = Vec::new();
         for (t, f) in frames.iter().enumerate() {
             out.extend(mag.push(g, t, &to_f32(f)).unwrap());
@@ -356,22 +404,27 @@ fn fused_and_separate_dispatches_agree() {
     p.state_precision = phasemag::magnify::StatePrecision::F16;
     cases.push(("butterworth f16 state", p.clone()));
     p.state_precision = phasemag::magnify::StatePrecision::F32;
+    let mut q = p.clone();
+    q.temporal = Temporal::Ideal;
+    cases.push(("ideal", q));
     p.alphas = vec![4.0, 12.0];
     cases.push(("butterworth two alphas", p));
-    for (name, p) in cases {
-        let a = run(&fused, &p);
-        let b = run(&separate, &p);
-        assert_eq!(a.len(), b.len());
-        let worst = a
-            .iter()
-            .zip(&b)
-            .map(|(x, y)| {
-                let y: Vec<f64> = y.iter().map(|&v| v as f64).collect();
-                psnr(x, &y)
-            })
-            .fold(f64::INFINITY, f64::min);
-        eprintln!("{name}: fused vs separate worst-frame PSNR {worst:.1} dB");
-        assert!(worst >= 100.0, "{name}: {worst:.1} dB");
+    for exec in [Execution::Passes, Execution::Workgroup] {
+        for (name, p) in &cases {
+            let a = run(&engine(exec), p);
+            let b = run(&separate(engine(exec)), p);
+            assert_eq!(a.len(), b.len());
+            let worst = a
+                .iter()
+                .zip(&b)
+                .map(|(x, y)| {
+                    let y: Vec<f64> = y.iter().map(|&v| v as f64).collect();
+                    psnr(x, &y)
+                })
+                .fold(f64::INFINITY, f64::min);
+            eprintln!("{name} {exec:?}: fused vs separate worst-frame PSNR {worst:.1} dB");
+            assert!(worst >= 100.0, "{name} {exec:?}: {worst:.1} dB");
+        }
     }
 }
 
@@ -386,17 +439,67 @@ fn support_skipping_is_exact() {
     let Some(g) = gpu() else { return };
     // Global passes tuned as on CPU adapters, and as on GPUs (storage twiddles, one element
     // per invocation, strided passes split by division) for lengths beyond workgroup memory.
-    let cpu_tuned = || engine(Execution::Passes);
-    let gpu_tuned = || FftEngine::with_execution(Execution::Passes, Execution::Passes);
+    // Both executions: global passes as on CPU adapters (rows-first fused collapse) and as
+    // on GPUs beyond workgroup memory, and workgroup transforms with the round trip.
+    let cpu_tuned = FftConfig::for_class(AdapterClass::Cpu);
+    let gpu_passes = FftConfig {
+        rows: Execution::Passes,
+        columns: Execution::Passes,
+        ..FftConfig::for_class(AdapterClass::Gpu)
+    };
+    let gpu_wg = FftConfig::for_class(AdapterClass::Gpu);
+    let rt = EngineConfig {
+        dataflow: Some(Dataflow::RoundTrip),
+        ..Default::default()
+    };
     let cases = [
-        (64usize, 96usize, Pyramid::HalfOctave, false, true),
-        (97, 131, Pyramid::HalfOctave, true, true),
-        (97, 131, Pyramid::Octave, false, true),
-        (64, 96, Pyramid::HalfOctave, false, false),
+        (
+            64usize,
+            96usize,
+            Pyramid::HalfOctave,
+            false,
+            cpu_tuned,
+            EngineConfig::default(),
+        ),
+        (
+            97,
+            131,
+            Pyramid::HalfOctave,
+            true,
+            cpu_tuned,
+            EngineConfig::default(),
+        ),
+        (
+            97,
+            131,
+            Pyramid::Octave,
+            false,
+            cpu_tuned,
+            EngineConfig::default(),
+        ),
+        (
+            64,
+            96,
+            Pyramid::HalfOctave,
+            false,
+            gpu_passes,
+            EngineConfig::default(),
+        ),
+        (64, 96, Pyramid::HalfOctave, false, gpu_wg, rt),
+        (98, 132, Pyramid::HalfOctave, false, gpu_wg, rt),
     ];
-    for (h, w, kind, two_alpha, cpu) in cases {
-        let make = if cpu { cpu_tuned } else { gpu_tuned };
-        let (skip, full) = (make(), make().with_dead_skipping(false));
+    for (h, w, kind, two_alpha, cfg, config) in cases {
+        let skip = Engine {
+            fft: FftEngine::with_config(cfg),
+            config,
+        };
+        let full = Engine {
+            fft: FftEngine::with_config(FftConfig {
+                skip_dead: false,
+                ..cfg
+            }),
+            config,
+        };
         let (t_len, fs) = (12, 64.0);
         let frames = moving_clip(h, w, t_len, fs, 5.0, 0.3);
         {
@@ -404,8 +507,12 @@ fn support_skipping_is_exact() {
             let dead = bank.bands.iter().any(|b| {
                 let f =
                     phasemag::pyramid::gpu::ifftshift_crop(&b.filter, b.crop.height, b.crop.width);
-                let s =
-                    phasemag::fft::BandSupport::from_filters(&f, 1, b.crop.height, b.crop.width);
+                let s = phasemag::pyramid::gpu::BandSupport::from_filters(
+                    &f,
+                    1,
+                    b.crop.height,
+                    b.crop.width,
+                );
                 let (r, c) = s.live_fractions();
                 r < 1.0 && c < 1.0
             });
@@ -417,8 +524,8 @@ fn support_skipping_is_exact() {
             }
             let name = if two_alpha { "two α" } else { "one α" };
             {
-                let run = |fft: &FftEngine| {
-                    let mut mag = Magnifier::new(g, fft, h, w, &p, t_len).unwrap();
+                let run = |e: &Engine| {
+                    let mut mag = magnifier(g, e, h, w, &p, t_len);
                     mag.set_reference(g, &to_f32(&frames[0])).unwrap();
                     let mut out = Vec::new();
                     for (t, f) in frames.iter().enumerate() {
@@ -481,7 +588,7 @@ fn buffer_ledger_counts_held_device_memory() {
             mag.push(&g, t, &to_f32(f)).unwrap();
         }
         let held = g.buffer_bytes().live - base;
-        let plan = Magnifier::memory_estimate(h, w, &p, t_len).unwrap().total + fft.scratch_bytes();
+        let plan = Magnifier::memory_estimate(h, w, &p, t_len).unwrap().total;
         eprintln!("{h}×{w} magnifier holds {held} B of device buffers; plan {plan} B");
         assert!(
             held as f64 > plan as f64 / 1.5 && (held as f64) < plan as f64 * 1.5,
@@ -506,7 +613,7 @@ fn buffer_ledger_counts_held_device_memory() {
 #[test]
 fn phase_blur_matches_cpu() {
     let Some(g) = gpu() else { return };
-    let fft = engine(Execution::Passes);
+    let fft = separate(engine(Execution::Passes));
     let (h, w, t_len, fs) = (64, 96, 16, 64.0);
     let frames: Vec<Vec<f32>> = moving_clip(h, w, t_len, fs, 5.0, 0.3)
         .iter()
@@ -515,7 +622,7 @@ fn phase_blur_matches_cpu() {
     let run = |sigma: f64| -> Magnifier {
         let mut p = params(Pyramid::HalfOctave, fs, (4.0, 6.0), 8.0);
         p.sigma = sigma;
-        let mut mag = Magnifier::new(g, &fft, h, w, &p, t_len).unwrap();
+        let mut mag = magnifier(g, &fft, h, w, &p, t_len);
         mag.set_reference(g, &frames[0]).unwrap();
         for (t, f) in frames.iter().enumerate() {
             mag.analyse(g, t, f).unwrap();
@@ -587,4 +694,101 @@ fn phase_blur_matches_cpu() {
         }
     }
     assert!(near && far, "both wraps exercised");
+}
+
+/// The phase stage against a CPU f64 twin: from the GPU's own band coefficients of every frame
+/// (read back), the f64 phase difference to the reference, filtered by the f64 Butterworth
+/// cascade (streaming) or the f64 ideal DFT mask over the clip, equals the filtered phase the
+/// GPU stores (separate dataflow, every band group). Coefficients whose phase difference comes
+/// within 0.01 rad of ±π in any frame are left out (there f32 and f64 may wrap differently).
+/// Tolerance: max |error| ≤ 2e-5 rad + 1e-5 · peak.
+#[test]
+fn phase_stage_matches_cpu() {
+    use phasemag::temporal::{ideal_bandpass, ButterworthState};
+    let Some(g) = gpu() else { return };
+    let e = separate(engine(Execution::Passes));
+    let (h, w, t_len, fs) = (48, 64, 20, 64.0);
+    let frames: Vec<Vec<f32>> = moving_clip(h, w, t_len, fs, 5.0, 0.3)
+        .iter()
+        .map(|f| to_f32(f))
+        .collect();
+    for temporal in [Temporal::Butterworth { order: 2 }, Temporal::Ideal] {
+        let mut p = params(Pyramid::HalfOctave, fs, (4.0, 9.0), 8.0);
+        p.temporal = temporal;
+        let mut mag = magnifier(g, &e, h, w, &p, t_len);
+        let groups = mag.pyramid().shapes().len();
+        mag.set_reference(g, &frames[0]).unwrap();
+        let refc: Vec<Vec<[f32; 2]>> = (0..groups)
+            .map(|k| mag.read_coefficients(g, k).unwrap())
+            .collect();
+        if mag.needs_analysis() {
+            for (t, f) in frames.iter().enumerate() {
+                mag.analyse(g, t, f).unwrap();
+            }
+        }
+        // Per group: [t][coefficient] of the GPU's filtered phase and of the phase difference.
+        let mut got = vec![Vec::new(); groups];
+        let mut diff = vec![Vec::new(); groups];
+        for (t, f) in frames.iter().enumerate() {
+            mag.push(g, t, f).unwrap();
+            for k in 0..groups {
+                got[k].push(mag.read_filtered_phase(g, k).unwrap().expect("stored"));
+                let c = mag.read_coefficients(g, k).unwrap();
+                let d: Vec<f64> = c
+                    .iter()
+                    .zip(&refc[k])
+                    .map(|(a, b)| {
+                        let (a, b) = ([a[0] as f64, a[1] as f64], [b[0] as f64, b[1] as f64]);
+                        (a[1] * b[0] - a[0] * b[1]).atan2(a[0] * b[0] + a[1] * b[1])
+                    })
+                    .collect();
+                diff[k].push(d);
+            }
+        }
+        let mut worst = 0.0f64;
+        for k in 0..groups {
+            let n = diff[k][0].len();
+            let safe: Vec<bool> = (0..n)
+                .map(|i| (0..t_len).all(|t| diff[k][t][i].abs() < std::f64::consts::PI - 0.01))
+                .collect();
+            let want: Vec<Vec<f64>> = match temporal {
+                Temporal::Butterworth { order } => {
+                    let bw = Butterworth::bandpass(order, fs, p.band.0, p.band.1).unwrap();
+                    let mut st = ButterworthState::new(&bw, n);
+                    (0..t_len)
+                        .map(|t| {
+                            let mut x = diff[k][t].clone();
+                            st.process(&mut x);
+                            x
+                        })
+                        .collect()
+                }
+                Temporal::Ideal => {
+                    let mut out = vec![vec![0.0; n]; t_len];
+                    for i in 0..n {
+                        let series: Vec<f64> = (0..t_len).map(|t| diff[k][t][i]).collect();
+                        let y = ideal_bandpass(&series, fs, p.band.0, p.band.1).unwrap();
+                        for t in 0..t_len {
+                            out[t][i] = y[t];
+                        }
+                    }
+                    out
+                }
+            };
+            let peak = want.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+            for t in 0..t_len {
+                for i in (0..n).filter(|&i| safe[i]) {
+                    let err = (got[k][t][i] as f64 - want[t][i]).abs();
+                    worst = worst.max(err);
+                    assert!(
+                        err <= 2e-5 + 1e-5 * peak,
+                        "{temporal:?} group {k} frame {t} coefficient {i}: GPU {} vs CPU {}",
+                        got[k][t][i],
+                        want[t][i]
+                    );
+                }
+            }
+        }
+        eprintln!("{temporal:?}: filtered phase vs CPU f64, worst {worst:.2e} rad");
+    }
 }

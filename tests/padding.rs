@@ -204,7 +204,13 @@ fn seam(g: &phasemag::gpu::Gpu, mode: PadMode, scene: &dyn Fn(f64) -> Vec<f64>) 
     let mut p = MagnifyParams::new(alpha, (1.0, 3.0), fs);
     p.pyramid = spec(Pyramid::Octave, Depth::Extra(2), mode);
     p.keep_highpass = true;
-    let mut mag = Magnifier::new(g, &fft, H, W, &p, n).unwrap();
+    // `PadMode::None` is the periodic frame itself (no padding to a 7-smooth size either).
+    let config = phasemag::magnify::EngineConfig {
+        no_fast_padding: true,
+        ..Default::default()
+    };
+    let plan = Magnifier::plan(g, &fft, H, W, &p, n, &config).unwrap();
+    let mut mag = Magnifier::from_plan(g, &fft, plan, None, true).unwrap();
     mag.set_reference(g, &f32s(&scene(dx(0)))).unwrap();
     let frames: Vec<Vec<f64>> = (0..n).map(|t| scene(dx(t))).collect();
     for (t, x) in frames.iter().enumerate() {

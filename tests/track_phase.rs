@@ -125,3 +125,94 @@ fn real_beam_klt_and_phase_agree() {
     );
     assert!(trac >= 0.95, "TRAC {trac}");
 }
+
+/// The tracker's GPU kernel against a CPU f64 twin of its sums: from the same coefficients
+/// (read back), the local frequency (mean of the one-sided phase differences of both frames),
+/// the weight |c_r||c| and the wrapped residual phase at an estimate, summed over the ROI of
+/// each band image. Tolerance: 1e-4 of the largest sum's magnitude per group (f32 sums of up
+/// to thousands of terms).
+#[test]
+fn phase_tracker_kernel_matches_cpu() {
+    let Some(g) = common::gpu() else { return };
+    let fft = FftEngine::new(g);
+    let p = SynthParams {
+        width: 120,
+        height: 64,
+        box_size: 30.0,
+        p2p: 1.0,
+        frames: 4,
+        texture: true,
+        ..SynthParams::default()
+    };
+    let frames: Vec<_> = (0..p.frames).map(|t| render_frame(&p, p.time(t))).collect();
+    let tr = PhaseTracker::new(
+        g,
+        &fft,
+        &frames[0],
+        PhaseOptions {
+            roi: Some(Roi::new(30, 10, 60, 44)),
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let arg = |a: [f64; 2], b: [f64; 2]| {
+        // arg(a · conj(b))
+        (a[1] * b[0] - a[0] * b[1]).atan2(a[0] * b[0] + a[1] * b[1])
+    };
+    let wrap = |x: f64| x - 2.0 * std::f64::consts::PI * (x / (2.0 * std::f64::consts::PI)).round();
+    let d = (0.3, -0.2);
+    let shapes = tr.group_shapes();
+    for (k, (sums, cur, re)) in tr
+        .normal_equations(&frames[2], d)
+        .unwrap()
+        .into_iter()
+        .enumerate()
+    {
+        let s = &shapes[k];
+        let ([r0, r1, c0, c1], (sx, sy)) = tr.group_roi(k);
+        let (hb, wb) = (s.height, s.width);
+        let c64 = |v: &[[f32; 2]], i: usize| [v[i][0] as f64, v[i][1] as f64];
+        let mut want = [0.0f64; 5];
+        for img in 0..s.count() {
+            let base = img * hb * wb;
+            for i in r0..r1 {
+                for j in c0..c1 {
+                    let at = |ii: usize, jj: usize| base + ii * wb + jj;
+                    let (jp, jm) = (at(i, (j + 1) % wb), at(i, (j + wb - 1) % wb));
+                    let (ip, im) = (at((i + 1) % hb, j), at((i + hb - 1) % hb, j));
+                    let o = at(i, j);
+                    let (cr, c) = (c64(&re, o), c64(&cur, o));
+                    let gx = 0.25
+                        * sx
+                        * (arg(c64(&re, jp), cr)
+                            + arg(cr, c64(&re, jm))
+                            + arg(c64(&cur, jp), c)
+                            + arg(c, c64(&cur, jm)));
+                    let gy = 0.25
+                        * sy
+                        * (arg(c64(&re, ip), cr)
+                            + arg(cr, c64(&re, im))
+                            + arg(c64(&cur, ip), c)
+                            + arg(c, c64(&cur, im)));
+                    let w = ((cr[0] * cr[0] + cr[1] * cr[1]) * (c[0] * c[0] + c[1] * c[1])).sqrt();
+                    let r = wrap(arg(c, cr) + gx * d.0 + gy * d.1);
+                    want[0] += w * gx * gx;
+                    want[1] += w * gx * gy;
+                    want[2] += w * gy * gy;
+                    want[3] += w * gx * r;
+                    want[4] += w * gy * r;
+                }
+            }
+        }
+        let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-30);
+        for q in 0..5 {
+            let e = (sums[q] - want[q]).abs() / scale;
+            assert!(
+                e <= 1e-4,
+                "group {k} sum {q}: GPU {} vs CPU {} ({e:.2e})",
+                sums[q],
+                want[q]
+            );
+        }
+    }
+}

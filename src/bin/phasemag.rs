@@ -164,6 +164,82 @@ impl From<PrecisionArg> for phasemag::magnify::StatePrecision {
     }
 }
 
+/// FFT execution override.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum ExecArg {
+    /// The whole transform in workgroup memory (GPUs).
+    Workgroup,
+    /// Global passes (CPU adapters, and lengths too long for workgroup memory).
+    Passes,
+}
+
+/// Dataflow override.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum DataflowArg {
+    /// Three dispatches per band group, phase in a workgroup round trip (GPUs).
+    RoundTrip,
+    /// Phase and amplification inside the collapse's first pass (CPU adapters).
+    Fused,
+    /// The phase stage as its own kernels.
+    Separate,
+}
+
+/// How the engine runs (defaults: chosen by the plan for the adapter).
+#[derive(Args, Debug, Clone, Default)]
+#[command(next_help_heading = "Engine")]
+struct EngineArgs {
+    /// FFT execution for rows and columns (default: workgroup on GPUs, passes on CPU adapters).
+    #[arg(long, value_enum)]
+    fft_execution: Option<ExecArg>,
+    /// Dataflow of every band group that can run it (default: round-trip on GPUs, fused on
+    /// CPU adapters; separate with several α or a phase blur).
+    #[arg(long, value_enum)]
+    dataflow: Option<DataflowArg>,
+    /// Keep frame sizes with prime factors above 7 unpadded (Bluestein transforms; default:
+    /// reflect-pad them to the next 7-smooth size when that is cheaper, output cropped back).
+    #[arg(long)]
+    no_fast_padding: bool,
+}
+
+impl EngineArgs {
+    fn fft_config(&self, class: phasemag::gpu::AdapterClass) -> phasemag::fft::FftConfig {
+        use phasemag::fft::{Execution, FftConfig};
+        let mut c = FftConfig::for_class(class);
+        if let Some(e) = self.fft_execution {
+            let e = match e {
+                ExecArg::Workgroup => Execution::Workgroup,
+                ExecArg::Passes => Execution::Passes,
+            };
+            c.rows = e;
+            c.columns = e;
+        }
+        c
+    }
+
+    fn config(&self) -> phasemag::magnify::EngineConfig {
+        use phasemag::magnify::Dataflow;
+        phasemag::magnify::EngineConfig {
+            fft: None,
+            dataflow: self.dataflow.map(|d| match d {
+                DataflowArg::RoundTrip => Dataflow::RoundTrip,
+                DataflowArg::Fused => Dataflow::Fused,
+                DataflowArg::Separate => Dataflow::Separate,
+            }),
+            no_fast_padding: self.no_fast_padding,
+        }
+    }
+}
+
+/// Which adapter class `bench --plan` models.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum PlanArg {
+    /// A GPU with the fixed profile of `DeviceLimits::gpu_profile` (48 KiB workgroup memory,
+    /// 1,024 invocations, 2 GiB storage bindings).
+    Gpu,
+    /// A CPU adapter with lavapipe's limits.
+    Cpu,
+}
+
 #[derive(Copy, Clone, Debug, ValueEnum, PartialEq)]
 enum DenoiseArg {
     None,
@@ -570,6 +646,18 @@ enum Command {
         /// Storage of the Butterworth state: f32 or f16.
         #[arg(long, value_enum, default_value = "f32")]
         state_precision: PrecisionArg,
+        /// Model this adapter class (the plan's traffic and dispatch model) instead of the
+        /// adapter here; with it no frames run.
+        #[arg(long, value_enum)]
+        plan: Option<PlanArg>,
+        /// Print the plan's model only; run no frames.
+        #[arg(long)]
+        model_only: bool,
+        /// Time every dispatch on its own (GPU ms per kernel; costs time itself).
+        #[arg(long)]
+        time_dispatches: bool,
+        #[command(flatten)]
+        engine: EngineArgs,
         /// Print JSON.
         #[arg(long)]
         json: bool,
@@ -1011,6 +1099,56 @@ fn median_stages(runs: &[Vec<phasemag::gpu::StageTime>]) -> Vec<phasemag::gpu::S
         .collect()
 }
 
+/// How `bench` runs.
+struct BenchMode {
+    plan: Option<PlanArg>,
+    model_only: bool,
+    time_dispatches: bool,
+    engine: EngineArgs,
+}
+
+fn model_json(plan: &phasemag::magnify::MagnifyPlan) -> serde_json::Value {
+    serde_json::json!({
+        "model_bytes_per_frame": plan.model.bytes_per_frame,
+        "model_dispatches_per_frame": plan.model.dispatches_per_frame,
+        "model_stages": plan.model.stages.iter().map(|s| serde_json::json!({
+            "stage": s.stage,
+            "bytes": s.traffic.total(),
+            "bytes_read": s.traffic.read,
+            "bytes_written": s.traffic.written,
+            "dispatches": s.dispatches,
+        })).collect::<Vec<_>>(),
+        "model_device_bytes": plan.memory.total,
+        "dataflows": plan.groups.iter().map(|g| g.dataflow).collect::<Vec<_>>(),
+        "padded_grid": [plan.pad.padded_width, plan.pad.padded_height],
+    })
+}
+
+fn print_model(plan: &phasemag::magnify::MagnifyPlan) {
+    println!(
+        "model: {:.3} GB per frame, {} dispatches, {:.1} MiB of device memory{}",
+        plan.model.bytes_per_frame as f64 / 1e9,
+        plan.model.dispatches_per_frame,
+        plan.memory.total as f64 / 1048576.0,
+        if plan.fast_padding {
+            format!(
+                " (padded to {}×{})",
+                plan.pad.padded_width, plan.pad.padded_height
+            )
+        } else {
+            String::new()
+        }
+    );
+    for s in &plan.model.stages {
+        println!(
+            "  {:28} {:9.3} GB {:5} dispatches",
+            s.stage,
+            s.traffic.total() as f64 / 1e9,
+            s.dispatches
+        );
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn bench(
     width: usize,
@@ -1022,6 +1160,7 @@ fn bench(
     order: usize,
     depth: Option<&str>,
     state_precision: PrecisionArg,
+    mode: BenchMode,
     json: bool,
 ) -> Result<()> {
     use phasemag::magnify::Magnifier;
@@ -1050,12 +1189,48 @@ fn bench(
         TemporalArg::Ideal => Temporal::Ideal,
         TemporalArg::Butterworth => Temporal::Butterworth { order },
     };
-    let gpu = Gpu::new()?;
-    let fft = FftEngine::new(&gpu);
-    let t0 = std::time::Instant::now();
     // Warm-up + timed + 3 stage-timing frames (the ideal filter needs the clip length).
     let clip = (frames + 4).max(25);
-    let mut mag = Magnifier::new(&gpu, &fft, height, width, &p, clip)?;
+    if let Some(class) = mode.plan {
+        let limits = match class {
+            PlanArg::Gpu => phasemag::gpu::DeviceLimits::gpu_profile(),
+            PlanArg::Cpu => phasemag::gpu::DeviceLimits::cpu_profile(),
+        };
+        let mut config = mode.engine.config();
+        config.fft = Some(mode.engine.fft_config(limits.class));
+        let plan = phasemag::magnify::MagnifyPlan::new(height, width, &p, clip, &limits, &config)?;
+        if json {
+            let mut v = model_json(&plan);
+            v["width"] = serde_json::json!(width);
+            v["height"] = serde_json::json!(height);
+            v["limits"] = serde_json::to_value(limits).expect("serialisable");
+            print_json(&v);
+        } else {
+            println!("{width}×{height} {pyramid:?} {temporal:?}, planned for {class:?} limits");
+            print_model(&plan);
+        }
+        return Ok(());
+    }
+    let gpu = Gpu::with_options(phasemag::gpu::GpuOptions {
+        time_dispatches: mode.time_dispatches,
+        ..Default::default()
+    })?;
+    let fft = FftEngine::with_config(mode.engine.fft_config(gpu.class()));
+    let plan = Magnifier::plan(&gpu, &fft, height, width, &p, clip, &mode.engine.config())?;
+    if mode.model_only {
+        if json {
+            print_json(&model_json(&plan));
+        } else {
+            println!(
+                "{width}×{height} {pyramid:?} {temporal:?} on {}",
+                gpu.summary().adapter
+            );
+            print_model(&plan);
+        }
+        return Ok(());
+    }
+    let t0 = std::time::Instant::now();
+    let mut mag = Magnifier::from_plan(&gpu, &fft, plan.clone(), None, true)?;
     let setup_s = t0.elapsed().as_secs_f64();
     mag.set_reference(&gpu, &distinct[0])?;
     if mag.needs_analysis() {
@@ -1087,12 +1262,12 @@ fn bench(
         );
     }
     let stages = median_stages(&runs);
-    let est = Magnifier::memory_estimate(height, width, &p, clip)?;
     // Measured: every buffer created through `gpu` (magnifier, FFT scratch, staging); beside
-    // it the plan that `magnify` checks against the adapter before it allocates.
+    // it the plan's.
     let device = gpu.buffer_bytes().peak;
-    let planned = est.total + fft.scratch_bytes();
-    let report = serde_json::json!({
+    let planned = plan.memory.total;
+    let (kernels, pipeline_s) = gpu.pipeline_setup();
+    let mut report = serde_json::json!({
         "adapter": gpu.summary().adapter,
         "width": width,
         "height": height,
@@ -1108,7 +1283,12 @@ fn bench(
         "device_bytes": device,
         "device_bytes_planned": planned,
         "host_peak_rss_kib": peak_rss_kib(),
+        "kernels": kernels,
+        "pipeline_setup_s": pipeline_s,
     });
+    if let (Some(o), serde_json::Value::Object(m)) = (report.as_object_mut(), model_json(&plan)) {
+        o.extend(m);
+    }
     if json {
         print_json(&report);
     } else {
@@ -1127,13 +1307,14 @@ fn bench(
             println!("  {:28} {:9.2} ms", s.stage, s.ms);
         }
         println!(
-            "device memory {:.1} MiB (planned {:.1} MiB), host peak RSS {} KiB",
+            "device memory {:.1} MiB (planned {:.1} MiB), host peak RSS {} KiB; {kernels} kernels built in {pipeline_s:.2} s",
             device as f64 / 1048576.0,
             planned as f64 / 1048576.0,
             peak_rss_kib()
                 .map(|v| v.to_string())
                 .unwrap_or_else(|| "?".into())
         );
+        print_model(&plan);
     }
     Ok(())
 }
@@ -1647,6 +1828,10 @@ fn main() -> ExitCode {
             order,
             depth,
             state_precision,
+            plan,
+            model_only,
+            time_dispatches,
+            engine,
             json,
         } => bench(
             width,
@@ -1658,6 +1843,12 @@ fn main() -> ExitCode {
             order,
             depth.as_deref(),
             state_precision,
+            BenchMode {
+                plan,
+                model_only,
+                time_dispatches,
+                engine,
+            },
             json,
         ),
         Command::Shard {

@@ -17,7 +17,8 @@ use std::sync::{Arc, Mutex};
 pub const RADICES: [usize; 7] = [16, 8, 4, 2, 7, 5, 3];
 
 /// Transform direction.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Direction {
     /// `X_k = Σ x_n e^{-2πi kn/N}` (unnormalised).
     Forward,

@@ -13,12 +13,136 @@
 //! discrete > integrated > virtual > CPU (lavapipe) > other; `WGPU_ADAPTER_NAME` picks the first
 //! adapter whose name contains the given text (case-insensitive) and is an error if none does.
 
+use std::collections::HashMap;
+use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use serde::Serialize;
 
 use crate::error::{Error, Result};
+
+pub mod limits;
+
+pub use limits::{AdapterClass, DeviceLimits};
+
+/// How a [`Gpu`] is opened and run: the caller's choices (the library reads no environment
+/// variable for these; adapter selection keeps `WGPU_BACKEND` / `WGPU_ADAPTER_NAME`).
+#[derive(Clone, Debug, Default)]
+pub struct GpuOptions {
+    /// Time every dispatch as its own stage named after its kernel (profiling; one compute
+    /// pass per dispatch, which itself costs time).
+    pub time_dispatches: bool,
+    /// Check every kernel's bindings by naga reflection when it is built (see
+    /// [`crate::shaders::check_bindings`]); tests turn this on.
+    pub validate_kernels: bool,
+    /// A file to load compiled pipelines from and [`Gpu::save_pipeline_cache`] to, where the
+    /// adapter supports pipeline caches (Vulkan).
+    pub pipeline_cache: Option<PathBuf>,
+}
+
+/// One binding of a kernel: its WGSL name and type, and how the kernel uses it. Kernels are
+/// built from a source without binding declarations and a list of these; the declarations are
+/// generated, numbered in list order, and bindings are made by name ([`Gpu::bind_named`]).
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct BindingDecl {
+    /// WGSL variable name.
+    pub name: String,
+    /// WGSL store type, e.g. `array<vec2<f32>>` or `FftLayout`.
+    pub ty: String,
+    /// Address space and access.
+    pub access: Access,
+}
+
+impl BindingDecl {
+    /// A binding named `name` of WGSL type `ty` with `access`.
+    pub fn new(name: impl Into<String>, ty: impl Into<String>, access: Access) -> BindingDecl {
+        BindingDecl {
+            name: name.into(),
+            ty: ty.into(),
+            access,
+        }
+    }
+
+    /// The WGSL declaration at `binding` of group 0.
+    pub fn wgsl(&self, binding: usize) -> String {
+        let space = match self.access {
+            Access::Read => "storage, read",
+            Access::ReadWrite => "storage, read_write",
+            Access::Uniform => "uniform",
+        };
+        format!(
+            "@group(0) @binding({binding}) var<{space}> {}: {};\n",
+            self.name, self.ty
+        )
+    }
+}
+
+/// A compute kernel's WGSL (entry point `main`, no binding declarations) and its bindings.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub struct KernelSource {
+    /// Label for errors and timing.
+    pub label: String,
+    /// Everything but the binding declarations.
+    pub body: String,
+    /// The bindings, in binding order.
+    pub bindings: Vec<BindingDecl>,
+}
+
+impl KernelSource {
+    /// The whole module: generated binding declarations, then the body.
+    pub fn wgsl(&self) -> String {
+        let mut s = String::new();
+        for (i, b) in self.bindings.iter().enumerate() {
+            s.push_str(&b.wgsl(i));
+        }
+        s.push_str(&self.body);
+        s
+    }
+}
+
+/// Bytes a dispatch reads and writes in device memory (the traffic model's unit).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Traffic {
+    /// Bytes read.
+    pub read: u64,
+    /// Bytes written.
+    pub written: u64,
+}
+
+impl Traffic {
+    /// Read and written bytes together.
+    pub fn total(&self) -> u64 {
+        self.read + self.written
+    }
+}
+
+impl std::ops::Add for Traffic {
+    type Output = Traffic;
+    fn add(self, o: Traffic) -> Traffic {
+        Traffic {
+            read: self.read + o.read,
+            written: self.written + o.written,
+        }
+    }
+}
+
+impl std::ops::AddAssign for Traffic {
+    fn add_assign(&mut self, o: Traffic) {
+        *self = *self + o;
+    }
+}
+
+/// What one stage of a [`Batch`] records: dispatches and their declared traffic.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct StageTraffic {
+    /// Stage name.
+    pub stage: String,
+    /// Dispatches recorded.
+    pub dispatches: usize,
+    /// Bytes read and written, as declared by whoever recorded the dispatches.
+    pub traffic: Traffic,
+}
 
 /// What `phasemag info` prints: the adapter and the limits we run under.
 #[derive(Clone, Debug, Serialize)]
@@ -47,17 +171,8 @@ pub struct AdapterSummary {
     pub shader_f16: bool,
 }
 
-/// Broad class of the adapter, used by planners to pick a recipe.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum AdapterClass {
-    /// A CPU implementation such as lavapipe (llvmpipe).
-    Cpu,
-    /// A real GPU (discrete, integrated or virtual).
-    Gpu,
-}
-
 /// How a kernel accesses a binding.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Access {
     /// `var<storage, read>`
     Read,
@@ -133,12 +248,19 @@ pub struct Kernel {
     pipeline: wgpu::ComputePipeline,
     layout: wgpu::BindGroupLayout,
     accesses: Vec<Access>,
+    /// Binding names (kernels built from a [`KernelSource`]; empty for positional ones).
+    names: Vec<String>,
 }
 
 impl Kernel {
     /// The label given at creation.
     pub fn label(&self) -> &str {
         &self.label
+    }
+
+    /// Binding names, in binding order (kernels built from a [`KernelSource`]).
+    pub fn binding_names(&self) -> &[String] {
+        &self.names
     }
 }
 
@@ -200,6 +322,7 @@ enum Op<'a> {
         kernel: &'a Kernel,
         bindings: &'a Bindings,
         groups: [u32; 3],
+        traffic: Traffic,
     },
     Copy {
         src: &'a GpuBuffer,
@@ -208,13 +331,6 @@ enum Op<'a> {
         dst_offset: u64,
         size: u64,
     },
-}
-
-/// `PHASEMAG_TIME_DISPATCHES=1`: every dispatch is its own stage named after its kernel, so
-/// `phasemag bench` reports GPU ms per kernel (for profiling; one compute pass per dispatch).
-fn time_dispatches() -> bool {
-    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *ON.get_or_init(|| std::env::var("PHASEMAG_TIME_DISPATCHES").is_ok_and(|v| v == "1"))
 }
 
 /// Work recorded for one submission: dispatches and copies in order, grouped into stages.
@@ -238,22 +354,59 @@ impl<'a> Batch<'a> {
         self
     }
 
-    /// Dispatch `groups` workgroups of `kernel` with `bindings`.
+    /// Dispatch `groups` workgroups of `kernel` with `bindings` (no declared traffic).
     pub fn dispatch(
         &mut self,
         kernel: &'a Kernel,
         bindings: &'a Bindings,
         groups: [u32; 3],
     ) -> &mut Self {
-        if time_dispatches() {
-            self.ops.push(Op::Stage(kernel.label.clone()));
-        }
+        self.dispatch_traffic(kernel, bindings, groups, Traffic::default())
+    }
+
+    /// [`Batch::dispatch`] with the bytes it moves, for [`Batch::traffic`].
+    pub fn dispatch_traffic(
+        &mut self,
+        kernel: &'a Kernel,
+        bindings: &'a Bindings,
+        groups: [u32; 3],
+        traffic: Traffic,
+    ) -> &mut Self {
         self.ops.push(Op::Dispatch {
             kernel,
             bindings,
             groups,
+            traffic,
         });
         self
+    }
+
+    /// Dispatches and declared traffic per stage, in recording order (dispatches before the
+    /// first stage marker are in a stage named `unnamed`; stages of the same name are merged).
+    pub fn traffic(&self) -> Vec<StageTraffic> {
+        let mut out: Vec<StageTraffic> = Vec::new();
+        let mut cur = "unnamed".to_string();
+        for op in &self.ops {
+            match op {
+                Op::Stage(n) => cur = n.clone(),
+                Op::Dispatch { traffic, .. } => {
+                    let i = match out.iter().position(|s| s.stage == cur) {
+                        Some(i) => i,
+                        None => {
+                            out.push(StageTraffic {
+                                stage: cur.clone(),
+                                ..Default::default()
+                            });
+                            out.len() - 1
+                        }
+                    };
+                    out[i].dispatches += 1;
+                    out[i].traffic += *traffic;
+                }
+                _ => {}
+            }
+        }
+        out
     }
 
     /// Copy `size` bytes between buffers (offsets and size multiples of 4).
@@ -327,6 +480,11 @@ pub struct Gpu {
     staging: Mutex<Option<(wgpu::Buffer, Arc<Held>)>>,
     timer: Option<Timer>,
     ledger: Arc<Ledger>,
+    options: GpuOptions,
+    kernels: Mutex<HashMap<KernelSource, Arc<Kernel>>>,
+    pipeline_cache: Option<wgpu::PipelineCache>,
+    /// Kernels built and the seconds spent building them (pipeline set-up).
+    built: Mutex<(usize, f64)>,
 }
 
 impl std::fmt::Debug for Gpu {
@@ -364,10 +522,15 @@ pub const INSTALL_HINT: &str = "install a Vulkan driver; on Debian/Ubuntu the so
 impl Gpu {
     /// Pick the best adapter (see the module docs) and open a device with its real limits.
     pub fn new() -> Result<Gpu> {
-        pollster::block_on(Self::new_async())
+        Self::with_options(GpuOptions::default())
     }
 
-    async fn new_async() -> Result<Gpu> {
+    /// [`Gpu::new`] with the caller's options.
+    pub fn with_options(options: GpuOptions) -> Result<Gpu> {
+        pollster::block_on(Self::new_async(options))
+    }
+
+    async fn new_async(options: GpuOptions) -> Result<Gpu> {
         let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
         desc.backends = wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY);
         desc.flags = wgpu::InstanceFlags::empty();
@@ -404,7 +567,10 @@ impl Gpu {
         };
         let info = adapter.get_info();
         let limits = adapter.limits();
-        let wanted = wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SHADER_F16;
+        let mut wanted = wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SHADER_F16;
+        if options.pipeline_cache.is_some() {
+            wanted |= wgpu::Features::PIPELINE_CACHE;
+        }
         let features = adapter.features() & wanted;
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
@@ -464,6 +630,21 @@ impl Gpu {
                 period_ns: queue.get_timestamp_period() as f64,
             }
         });
+        let pipeline_cache = match &options.pipeline_cache {
+            Some(path) if features.contains(wgpu::Features::PIPELINE_CACHE) => {
+                let data = std::fs::read(path).ok();
+                // SAFETY: `fallback: true` makes wgpu discard data it cannot use (another
+                // driver or version) instead of trusting it.
+                Some(unsafe {
+                    device.create_pipeline_cache(&wgpu::PipelineCacheDescriptor {
+                        label: Some("phasemag pipelines"),
+                        data: data.as_deref(),
+                        fallback: true,
+                    })
+                })
+            }
+            _ => None,
+        };
         Ok(Gpu {
             adapter,
             device,
@@ -474,7 +655,115 @@ impl Gpu {
             staging: Mutex::new(None),
             timer,
             ledger,
+            options,
+            kernels: Mutex::new(HashMap::new()),
+            pipeline_cache,
+            built: Mutex::new((0, 0.0)),
         })
+    }
+
+    /// The options this `Gpu` was opened with.
+    pub fn options(&self) -> &GpuOptions {
+        &self.options
+    }
+
+    /// The limits plans are made against.
+    pub fn limits(&self) -> DeviceLimits {
+        let l = &self.limits;
+        DeviceLimits {
+            class: self.class,
+            max_buffer: l.max_buffer_size,
+            max_storage_binding: l.max_storage_buffer_binding_size,
+            max_uniform_binding: l.max_uniform_buffer_binding_size,
+            workgroup_storage: l.max_compute_workgroup_storage_size,
+            max_invocations: l.max_compute_invocations_per_workgroup,
+            max_workgroup_x: l.max_compute_workgroup_size_x,
+            max_groups_per_dim: l.max_compute_workgroups_per_dimension,
+            max_storage_buffers: l.max_storage_buffers_per_shader_stage,
+            max_uniform_buffers: l.max_uniform_buffers_per_shader_stage,
+            storage_offset_alignment: l.min_storage_buffer_offset_alignment,
+        }
+    }
+
+    /// Whether compiled pipelines are kept in a cache ([`GpuOptions::pipeline_cache`] given
+    /// and supported by the adapter).
+    pub fn has_pipeline_cache(&self) -> bool {
+        self.pipeline_cache.is_some()
+    }
+
+    /// Write the pipeline cache to [`GpuOptions::pipeline_cache`] (through a temporary file
+    /// renamed into place, so a reader never sees half a cache). Nothing to do without one.
+    pub fn save_pipeline_cache(&self) -> Result<()> {
+        let (Some(cache), Some(path)) = (&self.pipeline_cache, &self.options.pipeline_cache) else {
+            return Ok(());
+        };
+        let Some(data) = cache.get_data() else {
+            return Ok(());
+        };
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        }
+        let tmp = path.with_extension("partial");
+        std::fs::write(&tmp, &data).map_err(|e| Error::io(&tmp, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
+        Ok(())
+    }
+
+    /// Kernels built so far and the wall time spent building them, s (pipeline set-up).
+    pub fn pipeline_setup(&self) -> (usize, f64) {
+        *self.built.lock().expect("build stats")
+    }
+
+    /// Build (or fetch from this `Gpu`'s cache) the kernel of `src`. With
+    /// [`GpuOptions::validate_kernels`] its bindings are first checked by naga reflection.
+    pub fn kernel_from(&self, src: &KernelSource) -> Result<Arc<Kernel>> {
+        if let Some(k) = self.kernels.lock().expect("kernel cache").get(src) {
+            return Ok(k.clone());
+        }
+        let wgsl = src.wgsl();
+        if self.options.validate_kernels {
+            crate::shaders::check_bindings(src).map_err(Error::gpu)?;
+        }
+        let accesses: Vec<Access> = src.bindings.iter().map(|b| b.access).collect();
+        let mut k = self.kernel(&src.label, &wgsl, &accesses)?;
+        k.names = src.bindings.iter().map(|b| b.name.clone()).collect();
+        let k = Arc::new(k);
+        self.kernels
+            .lock()
+            .expect("kernel cache")
+            .insert(src.clone(), k.clone());
+        Ok(k)
+    }
+
+    /// Bind buffers to a kernel built by [`Gpu::kernel_from`], by binding name (every name
+    /// once; order free).
+    pub fn bind_named<'b>(&self, kernel: &Kernel, named: &[(&str, Slice<'b>)]) -> Result<Bindings> {
+        let mut slices: Vec<Option<Slice<'b>>> = vec![None; kernel.names.len()];
+        for (name, s) in named {
+            let Some(i) = kernel.names.iter().position(|n| n == name) else {
+                return Err(Error::gpu(format!(
+                    "kernel {} has no binding named {name} (it has {})",
+                    kernel.label,
+                    kernel.names.join(", ")
+                )));
+            };
+            if slices[i].replace(*s).is_some() {
+                return Err(Error::gpu(format!(
+                    "kernel {}: binding {name} given twice",
+                    kernel.label
+                )));
+            }
+        }
+        let mut out = Vec::with_capacity(slices.len());
+        for (i, s) in slices.into_iter().enumerate() {
+            out.push(s.ok_or_else(|| {
+                Error::gpu(format!(
+                    "kernel {}: binding {} not given",
+                    kernel.label, kernel.names[i]
+                ))
+            })?);
+        }
+        self.bind(kernel, out)
     }
 
     /// Device memory held in buffers created through this `Gpu` now, and the most held at once
@@ -527,22 +816,9 @@ impl Gpu {
         self.limits.max_compute_invocations_per_workgroup
     }
 
-    /// A dispatch grid for `workgroups` workgroups: `[x, y, 1]` with `x` at most the per-dimension
-    /// limit, and the `x` extent kernels need to flatten their invocation id
-    /// (`flat = gid.x + gid.y · grid_x · workgroup_size`).
+    /// A dispatch grid for `workgroups` workgroups (see [`DeviceLimits::grid`]).
     pub fn grid(&self, workgroups: u64) -> Result<([u32; 3], u32)> {
-        let max = self.limits.max_compute_workgroups_per_dimension as u64;
-        let g = workgroups.max(1);
-        if g <= max {
-            return Ok(([g as u32, 1, 1], g as u32));
-        }
-        let gy = g.div_ceil(max);
-        if gy > max {
-            return Err(Error::gpu(format!(
-                "dispatch of {g} workgroups exceeds the adapter's grid"
-            )));
-        }
-        Ok(([max as u32, gy as u32, 1], max as u32))
+        self.limits().grid(workgroups)
     }
 
     /// Whether the adapter's name is known (used in reports).
@@ -600,6 +876,7 @@ impl Gpu {
     /// Build a compute kernel from WGSL `source` (entry point `main`) whose bindings
     /// `0..accesses.len()` of group 0 have the given access modes.
     pub fn kernel(&self, label: &str, source: &str, accesses: &[Access]) -> Result<Kernel> {
+        let t0 = std::time::Instant::now();
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = self
             .device
@@ -649,16 +926,22 @@ impl Gpu {
                     constants: &[],
                     zero_initialize_workgroup_memory: false,
                 },
-                cache: None,
+                cache: self.pipeline_cache.as_ref(),
             });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::gpu(format!("kernel {label} failed to build: {e}")));
+        }
+        {
+            let mut b = self.built.lock().expect("build stats");
+            b.0 += 1;
+            b.1 += t0.elapsed().as_secs_f64();
         }
         Ok(Kernel {
             label: label.to_string(),
             pipeline,
             layout,
             accesses: accesses.to_vec(),
+            names: Vec::new(),
         })
     }
 
@@ -744,14 +1027,20 @@ impl Gpu {
                     i += 1;
                 }
                 _ => {
-                    // A compute pass runs from here to the next stage marker or copy.
-                    let name = match &ops[i] {
+                    // A compute pass runs from here to the next stage marker or copy (or, timing
+                    // every dispatch, over one dispatch named after its kernel).
+                    let mut name = match &ops[i] {
                         Op::Stage(n) => {
                             i += 1;
                             n.clone()
                         }
                         _ => "unnamed".to_string(),
                     };
+                    if self.options.time_dispatches && timed {
+                        if let Some(Op::Dispatch { kernel, .. }) = ops.get(i) {
+                            name = kernel.label.clone();
+                        }
+                    }
                     let slot = names.len() as u32;
                     let ts = timer.filter(|_| slot < MAX_TIMED_STAGES).map(|t| {
                         wgpu::ComputePassTimestampWrites {
@@ -771,11 +1060,15 @@ impl Gpu {
                                 kernel,
                                 bindings,
                                 groups,
+                                ..
                             } => {
                                 pass.set_pipeline(&kernel.pipeline);
                                 pass.set_bind_group(0, &bindings.group, &[]);
                                 pass.dispatch_workgroups(groups[0], groups[1], groups[2]);
                                 i += 1;
+                                if self.options.time_dispatches && timed {
+                                    break;
+                                }
                             }
                             _ => break,
                         }

@@ -159,20 +159,21 @@ pub fn magnify_range(
     }
     let reference = read(params.reference)?;
     let (w, h) = (reference.width, reference.height);
-    let (bank, _) = crate::pyramid::FilterBank::for_frame(h, w, &params.pyramid)?;
-    let passes = super::plan_group_passes(
-        &bank,
+    let plan = Magnifier::plan(
+        gpu,
+        fft,
+        h,
+        w,
         params,
         frames,
-        params.state_budget_bytes,
-        gpu.max_binding(),
+        &super::EngineConfig::default(),
     )?;
-    if passes.len() > 1 {
+    if plan.ideal_passes.len() > 1 {
         return magnify_in_passes(
-            gpu, fft, params, denoise, frames, range, &reference, &passes, read, write,
+            gpu, fft, plan, denoise, frames, range, &reference, read, write,
         );
     }
-    let mut mag = Magnifier::new(gpu, fft, h, w, params, frames)?;
+    let mut mag = Magnifier::from_plan(gpu, fft, plan, None, true)?;
     mag.set_denoise(gpu, denoise)?;
     mag.set_reference(gpu, &reference.luma())?;
     let check = |f: &Frame, t: usize| -> Result<()> {
@@ -254,22 +255,23 @@ pub fn magnify_range(
     result
 }
 
-/// The ideal filter over band-group passes (see [`super::plan_group_passes`]): each pass runs
-/// both phases over the clip for its groups; the partial frames are summed on the host, then
-/// enhanced and written.
+/// The ideal filter over band-group passes (see [`super::MagnifyPlan::ideal_passes`]): each
+/// pass runs both phases over the clip for its groups; the partial frames are summed on the
+/// host, then enhanced and written.
 #[allow(clippy::too_many_arguments)]
 fn magnify_in_passes(
     gpu: &Gpu,
     fft: &FftEngine,
-    params: &MagnifyParams,
+    plan: super::MagnifyPlan,
     denoise: &crate::denoise::Denoise,
     frames: usize,
     range: std::ops::Range<usize>,
     reference: &Frame,
-    passes: &[Vec<bool>],
     mut read: impl FnMut(usize) -> Result<Frame>,
     mut write: impl FnMut(usize, usize, Frame) -> Result<()>,
 ) -> Result<()> {
+    let params = &plan.params.clone();
+    let passes = plan.ideal_passes.clone();
     let (w, h) = (reference.width, reference.height);
     let na = params.alphas.len();
     let n = w * h;
@@ -283,16 +285,7 @@ fn magnify_in_passes(
     let kept = range.end - range.start;
     let mut acc = vec![vec![0.0f32; n]; kept * na];
     for (pi, active) in passes.iter().enumerate() {
-        let mut mag = Magnifier::new_part(
-            gpu,
-            fft,
-            h,
-            w,
-            params,
-            frames,
-            Some(active.clone()),
-            pi == 0,
-        )?;
+        let mut mag = Magnifier::from_plan(gpu, fft, plan.clone(), Some(active.clone()), pi == 0)?;
         mag.set_reference(gpu, &reference.luma())?;
         let pb = progress(
             frames as u64,

@@ -12,23 +12,32 @@
 //!   same frames again) synthesises each frame's band-passed phase from them. Memory grows with
 //!   the number of kept bins, `≈ (f_hi − f_lo)·T/fs + 1`, not with `T` frames of phase:
 //!   [`Magnifier::memory_estimate`] says how much before anything is allocated.
+//!
+//! What runs where is the [`MagnifyPlan`]'s (pure, [`plan`]); the magnifier allocates and binds
+//! what the plan says: the pyramid stage ([`GpuPyramid`]) and the phase stage
+//! ([`PhaseStage`]) give their hooks, the FFT engine fuses them into the band transforms.
 
 pub mod colour;
 pub mod driver;
+pub mod plan;
 
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
-use bytemuck::{Pod, Zeroable};
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::fft::{AmpBuffers, Amplified, BoundFft, FftEngine, PhaseAmpBuffers};
-use crate::gpu::{Access, Batch, Bindings, Gpu, GpuBuffer, Kernel, StageTime};
-use crate::pyramid::filters::FilterBank;
-use crate::pyramid::gpu::{element_kernel, GpuPyramid, LevelShape, WG_X};
+use crate::fft::{BoundFft, FftEngine, TransformIo, TransformPlan, TransformSpec};
+use crate::gpu::{Batch, Bindings, Gpu, GpuBuffer, Kernel, StageTime, StageTraffic, Traffic};
+use crate::phase::amplify::Amplify;
+use crate::phase::blur::Blur;
+use crate::phase::{BoundPhase, PhaseOp, PhaseStage, Source};
+use crate::pyramid::gpu::{GpuPyramid, LevelShape};
 use crate::pyramid::PyramidSpec;
-use crate::shaders::{self, Const};
-use crate::temporal::{ideal_kept_bins, validate_band, Butterworth};
+use crate::temporal::validate_band;
+
+pub use crate::phase::blur::MAX_SIGMA;
+pub use crate::phase::StatePrecision;
+pub use plan::{Dataflow, EngineConfig, MagnifyPlan, MemoryEstimate, TrafficModel};
 
 /// Temporal band-pass of the phase.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -69,17 +78,6 @@ pub struct MagnifyParams {
     pub state_budget_bytes: u64,
     /// Storage of the Butterworth state (f16 halves its memory and traffic).
     pub state_precision: StatePrecision,
-}
-
-/// How the streaming filter's state is stored on the GPU (arithmetic is always f32).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum StatePrecision {
-    /// 32-bit floats.
-    #[default]
-    F32,
-    /// IEEE binary16, two per u32 (`pack2x16float`, core WGSL: every adapter). Butterworth only.
-    F16,
 }
 
 impl MagnifyParams {
@@ -150,109 +148,6 @@ impl MagnifyParams {
     }
 }
 
-/// Host twin of WGSL `PhaseParams` (`shaders/phase.wgsl`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct PhaseParams {
-    /// Coefficients.
-    pub n: u32,
-    /// Dispatch grid x extent.
-    pub grid_x: u32,
-    /// Padding.
-    pub pad0: u32,
-    /// Synthesis scale (2/T for the ideal filter).
-    pub scale: f32,
-}
-
-/// Host twin of WGSL `AmpParams` (`shaders/common/amplify_fn.wgsl`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct AmpParams {
-    /// Coefficients.
-    pub n: u32,
-    /// Dispatch grid x extent.
-    pub grid_x: u32,
-    /// Magnification factor α.
-    pub alpha: f32,
-    /// Padding.
-    pub pad0: u32,
-}
-
-/// Host twin of WGSL `BlurParams` (`shaders/blur.wgsl`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct BlurParams {
-    /// Band rows.
-    pub hb: u32,
-    /// Band columns.
-    pub wb: u32,
-    /// Orientations.
-    pub k: u32,
-    /// Dispatch grid x extent.
-    pub grid_x: u32,
-}
-
-/// Device memory a magnification needs, bytes, by purpose.
-#[derive(Clone, Copy, Debug, Serialize)]
-pub struct MemoryEstimate {
-    /// Pyramid: filters, band coefficients, processed bands, the row buffers of builds that
-    /// skip dead rows ([`crate::fft::BandSupport`]), full-frame buffers.
-    pub pyramid: u64,
-    /// Reference coefficients and filtered phase.
-    pub phase: u64,
-    /// Temporal filter state (Butterworth sections or ideal DFT bins).
-    pub temporal_state: u64,
-    /// Everything.
-    pub total: u64,
-}
-
-struct LevelState {
-    shape: LevelShape,
-    refc: GpuBuffer,
-    phase_bind: Bindings,
-    phase_groups: [u32; 3],
-    amp_binds: Vec<Bindings>,
-    blur_binds: Option<(Bindings, Bindings)>,
-    /// Dispatch sizes of the horizontal and vertical blur passes.
-    blur_groups: [[u32; 3]; 2],
-    /// The filtered phase (4 bytes where the phase update is fused and it is never written).
-    dphi: GpuBuffer,
-    _keep: Vec<GpuBuffer>,
-}
-
-/// The streaming magnifier for one frame size.
-pub struct Magnifier {
-    /// Per α, per band group: the collapse transform that loads the amplified coefficients
-    /// itself (`None`: amplify dispatch, then the group's usual collapse).
-    collapse_ffts: Vec<Vec<Option<BoundFft>>>,
-    /// Per band group: phase and temporal filter run inside the collapse's first pass (no
-    /// separate phase dispatch).
-    phase_fused: Vec<bool>,
-    params: MagnifyParams,
-    bank: FilterBank,
-    pyr: GpuPyramid,
-    levels: Vec<LevelState>,
-    k_phase: Arc<Kernel>,
-    k_phase_synth: Option<Arc<Kernel>>,
-    k_amp: Arc<Kernel>,
-    k_blur: Option<(Arc<Kernel>, Arc<Kernel>)>,
-    bintw: GpuBuffer,
-    /// `bintw` holds one `vec4` per bin (a uniform) rather than one `vec2` (storage).
-    bintw_uniform: bool,
-    bins: Vec<usize>,
-    clip_len: usize,
-    has_reference: bool,
-    analysed: usize,
-    pushed: usize,
-    denoise: Option<(crate::denoise::BoundDenoiser, GpuBuffer)>,
-    active: Vec<bool>,
-    with_residual: bool,
-    /// Readback buffers: [slot][α]; one slot per frame in flight.
-    downloads: Vec<Vec<crate::gpu::Download>>,
-    queue: std::collections::VecDeque<InFlight>,
-    next_slot: usize,
-}
-
 /// Frames [`Magnifier::submit`] may have on the GPU before [`Magnifier::collect`] must be called.
 pub const FRAMES_IN_FLIGHT: usize = 3;
 
@@ -261,6 +156,45 @@ enum InFlight {
     Ready(Vec<Vec<f32>>),
     /// On the GPU: readback slot and its submission.
     Slot(usize, crate::gpu::Submission),
+}
+
+/// One band group's bound work.
+struct GroupExec {
+    /// The ideal filter's analysis: the build's columns accumulating into the bins.
+    analysis: Option<BoundFft>,
+    /// The standalone phase kernel (Separate).
+    phase_kernel: Option<BoundPhase>,
+    /// The round trip (RoundTrip).
+    round_trip: Option<BoundFft>,
+    /// Per α: the collapse's first transform (Fused, Separate).
+    firsts: Vec<BoundFft>,
+    /// The collapse's last transform.
+    last: BoundFft,
+    /// The accumulate as its own kernel (Bluestein lengths).
+    accumulate: Option<(Arc<Kernel>, Bindings, [u32; 3], Traffic)>,
+}
+
+/// The streaming magnifier for one frame size.
+pub struct Magnifier {
+    plan: MagnifyPlan,
+    params: MagnifyParams,
+    pyr: GpuPyramid,
+    phase: PhaseStage,
+    _amp: Amplify,
+    blur: Option<Blur>,
+    groups: Vec<Option<GroupExec>>,
+    /// Plain collapse transforms (reconstruction), made on first use.
+    plain: OnceLock<Vec<BoundFft>>,
+    clip_len: usize,
+    has_reference: bool,
+    analysed: usize,
+    pushed: usize,
+    denoise: Option<(crate::denoise::BoundDenoiser, GpuBuffer)>,
+    with_residual: bool,
+    /// Readback buffers: [slot][α]; one slot per frame in flight.
+    downloads: Vec<Vec<crate::gpu::Download>>,
+    queue: std::collections::VecDeque<InFlight>,
+    next_slot: usize,
 }
 
 impl std::fmt::Debug for Magnifier {
@@ -272,70 +206,26 @@ impl std::fmt::Debug for Magnifier {
     }
 }
 
-/// The biquad sections as the phase kernels' uniform `sos`: section s is (b0, b1, b2, a1) at
-/// 2s and (a2, 0, 0, 0) at 2s + 1, then two vec4 of padding (so the ideal filter, with no
-/// sections, still binds a non-empty array).
-fn sos_uniform(bw: &Butterworth) -> Vec<[f32; 4]> {
-    let mut sos = Vec::new();
-    for s in &bw.sections {
-        sos.push([s.b0, s.b1, s.b2, s.a1].map(|v| v as f32));
-        sos.push([s.a2 as f32, 0.0, 0.0, 0.0]);
-    }
-    sos.extend([[0.0; 4]; 2]);
-    sos
-}
-
-/// Largest phase-blur σ, pixels of a band (its weights fit a 16 KiB uniform).
-pub const MAX_SIGMA: f64 = 1000.0;
-
-/// Outputs per invocation of the blur kernel (they share their inputs).
-const BLUR_OUT: usize = 8;
-
-fn gaussian_weights(sigma: f64) -> (usize, Vec<f32>) {
-    let radius = (3.0 * sigma).ceil() as usize;
-    let g = |d: usize| (-(d as f64 * d as f64) / (2.0 * sigma * sigma)).exp();
-    let total: f64 = (1..=radius).map(|d| 2.0 * g(d)).sum::<f64>() + 1.0;
-    (
-        radius,
-        (0..=radius).map(|d| (g(d) / total) as f32).collect(),
-    )
-}
-
 impl Magnifier {
     /// Device memory needed for frames of `height × width` with `params` and a clip of
-    /// `clip_len` frames (used only by the ideal filter).
+    /// `clip_len` frames (used only by the ideal filter), as planned for a CPU adapter (the
+    /// buffers are the same on GPUs but for the FFT scratch). [`MagnifyPlan::new`] plans for a
+    /// given device.
     pub fn memory_estimate(
         height: usize,
         width: usize,
         params: &MagnifyParams,
         clip_len: usize,
     ) -> Result<MemoryEstimate> {
-        let (bank, _) = FilterBank::for_frame(height, width, &params.pyramid)?;
-        let coefs = bank.band_coefficients() as u64;
-        let full = (bank.height * bank.width) as u64;
-        // Per coefficient: coefficients, processed bands, filter gain, and the row buffer of a
-        // build that skips dead rows (fused band transforms; counted everywhere: an upper bound).
-        let pyramid = coefs * (8 + 8 + 4 + 8) + full * (4 + 4 + 8 + 8 + 4);
-        // Reference coefficients and the filtered phase (not allocated where the phase update is
-        // fused into the collapse: an upper bound), and the blur's scratch.
-        let phase = coefs * (8 + 4) + if params.sigma > 0.0 { coefs * 8 } else { 0 };
-        let temporal_state = match params.temporal {
-            Temporal::Butterworth { order } => match params.state_precision {
-                StatePrecision::F32 => coefs * 8 * order as u64,
-                StatePrecision::F16 => coefs * 4 * order as u64,
-            },
-            Temporal::Ideal => {
-                let bins = ideal_kept_bins(clip_len, params.fps, params.band.0, params.band.1)?;
-                let positive = bins.iter().filter(|&&j| 2 * j < clip_len).count() as u64;
-                coefs * 8 * positive
-            }
-        };
-        Ok(MemoryEstimate {
-            pyramid,
-            phase,
-            temporal_state,
-            total: pyramid + phase + temporal_state,
-        })
+        Ok(MagnifyPlan::new(
+            height,
+            width,
+            params,
+            clip_len,
+            &crate::gpu::DeviceLimits::cpu_profile(),
+            &EngineConfig::default(),
+        )?
+        .memory)
     }
 
     /// Build a magnifier for `height × width` frames. `clip_len` is the number of frames the
@@ -351,11 +241,29 @@ impl Magnifier {
         Self::new_part(gpu, fft, height, width, params, clip_len, None, true)
     }
 
+    /// The plan a magnifier made with `fft` on `gpu` would follow (`config`: the caller's
+    /// overrides; the FFT's configuration is `fft`'s).
+    pub fn plan(
+        gpu: &Gpu,
+        fft: &FftEngine,
+        height: usize,
+        width: usize,
+        params: &MagnifyParams,
+        clip_len: usize,
+        config: &EngineConfig,
+    ) -> Result<MagnifyPlan> {
+        let config = EngineConfig {
+            fft: Some(*fft.config()),
+            ..*config
+        };
+        MagnifyPlan::new(height, width, params, clip_len, &gpu.limits(), &config)
+    }
+
     /// A magnifier that processes only the band groups marked in `active` (all when `None`)
     /// and adds the residual only when `with_residual`: its outputs are partial frames that sum,
     /// over a partition of the groups, to the whole magnified frame. This is how a whole-clip
     /// (ideal) run that does not fit the device is done in several passes
-    /// ([`plan_group_passes`], [`driver::magnify_clip`]).
+    /// ([`MagnifyPlan::ideal_passes`], [`driver::magnify_clip`]).
     #[allow(clippy::too_many_arguments)]
     pub fn new_part(
         gpu: &Gpu,
@@ -367,9 +275,29 @@ impl Magnifier {
         active: Option<Vec<bool>>,
         with_residual: bool,
     ) -> Result<Magnifier> {
-        params.validate()?;
-        let (bank, plan) = FilterBank::for_frame(height, width, &params.pyramid)?;
-        let n_groups = crate::pyramid::gpu::level_shapes(&bank).len();
+        let plan = Self::plan(
+            gpu,
+            fft,
+            height,
+            width,
+            params,
+            clip_len,
+            &EngineConfig::default(),
+        )?;
+        Self::from_plan(gpu, fft, plan, active, with_residual)
+    }
+
+    /// Allocate and bind what `plan` says (made with [`Magnifier::plan`] for this `gpu` and
+    /// `fft`), for the groups in `active` (all when `None`), with the residual or not.
+    pub fn from_plan(
+        gpu: &Gpu,
+        fft: &FftEngine,
+        plan: MagnifyPlan,
+        active: Option<Vec<bool>>,
+        with_residual: bool,
+    ) -> Result<Magnifier> {
+        let params = plan.params.clone();
+        let n_groups = plan.groups.len();
         let active = active.unwrap_or_else(|| vec![true; n_groups]);
         if active.len() != n_groups {
             return Err(Error::param(
@@ -377,363 +305,136 @@ impl Magnifier {
                 format!("{} flags for {n_groups} band groups", active.len()),
             ));
         }
-        // Plan device memory before allocating: the largest single buffer is the temporal
-        // state of the finest band group, and it must fit one storage binding.
-        if let Temporal::Ideal = params.temporal {
-            let bins = ideal_kept_bins(clip_len, params.fps, params.band.0, params.band.1)?
-                .into_iter()
-                .filter(|&j| 2 * j < clip_len)
-                .count() as u64;
-            let largest = crate::pyramid::gpu::level_shapes(&bank)
-                .iter()
-                .zip(&active)
-                .filter(|(_, &a)| a)
-                .map(|(s, _)| s.coefficients() as u64)
-                .max()
-                .unwrap_or(0)
-                * 8
-                * bins;
-            if largest > gpu.max_binding() {
-                let est = Self::memory_estimate(height, width, params, clip_len)?;
-                return Err(Error::param(
-                    "temporal",
-                    format!(
-                        "the ideal filter over {clip_len} frames keeps {bins} DFT bins per coefficient:                          {:.0} MiB of state in all, {:.0} MiB in one buffer, over the adapter's                          {:.0} MiB storage binding; use --temporal butterworth (constant memory)                          or a shorter clip",
-                        est.temporal_state as f64 / 1048576.0,
-                        largest as f64 / 1048576.0,
-                        gpu.max_binding() as f64 / 1048576.0
-                    ),
-                ));
-            }
+        if plan.fft != *fft.config() {
+            return Err(Error::gpu(
+                "the plan was made for another FFT configuration than this engine's",
+            ));
         }
-        let pyr = GpuPyramid::new(gpu, fft, &bank, params.keep_highpass, Some(&plan))?;
-        let (nsec, sos, bins) = match params.temporal {
-            Temporal::Butterworth { order } => {
-                let bw = Butterworth::bandpass(order, params.fps, params.band.0, params.band.1)?;
-                (bw.sections.len(), sos_uniform(&bw), Vec::new())
-            }
-            Temporal::Ideal => {
-                let all = ideal_kept_bins(clip_len, params.fps, params.band.0, params.band.1)?;
-                // The mask is symmetric; keep the positive bins (0 < j < T/2) and synthesise
-                // with 2·Re. The band excludes DC and Nyquist by validation.
-                let bins: Vec<usize> = all.into_iter().filter(|&j| 2 * j < clip_len).collect();
-                (0, vec![[0.0f32; 4]; 2], bins)
-            }
-        };
-        let nbins = bins.len().max(1);
-        // The bin twiddles as a uniform (one vec4 per bin) where they fit.
-        let bintw_uniform = (nbins * 16) as u64 <= gpu.max_uniform_binding();
-        let phase_consts = |mode: u32| {
-            vec![
-                Const::U32("MODE", mode),
-                Const::U32("NSEC", nsec as u32),
-                Const::U32("NBINS", bins.len() as u32),
-                Const::U32("NBINS_U", nbins as u32),
-                Const::U32("WG_X", WG_X),
-            ]
-        };
-        let phase_acc = [
-            Access::Read,
-            Access::Read,
-            Access::ReadWrite,
-            Access::ReadWrite,
-            Access::Uniform,
-            if bintw_uniform {
-                Access::Uniform
-            } else {
-                Access::Read
-            },
-            Access::Uniform,
-        ];
-        // validate() keeps f16 state to Butterworth.
-        let f16_state = params.state_precision == StatePrecision::F16;
-        let state_src = if f16_state {
-            shaders::STATE_F16
-        } else {
-            shaders::STATE_F32
-        };
-        let bintw_src = if bintw_uniform {
-            shaders::BINTW_UNIFORM
-        } else {
-            shaders::BINTW_STORAGE
-        };
-        let body = format!(
-            "{state_src}\n{bintw_src}\n{}\n{}",
-            shaders::PHASE_FN,
-            shaders::PHASE
-        );
-        let (k_phase, k_phase_synth) = match params.temporal {
-            Temporal::Butterworth { .. } => (
-                element_kernel(
-                    gpu,
-                    "phase butterworth",
-                    &phase_consts(0),
-                    &body,
-                    &phase_acc,
-                )?,
-                None,
-            ),
-            Temporal::Ideal => (
-                element_kernel(
-                    gpu,
-                    "phase ideal accumulate",
-                    &phase_consts(1),
-                    &body,
-                    &phase_acc,
-                )?,
-                Some(element_kernel(
-                    gpu,
-                    "phase ideal synthesis",
-                    &phase_consts(2),
-                    &body,
-                    &phase_acc,
-                )?),
-            ),
-        };
-        let k_amp = element_kernel(
+        let shapes: Vec<LevelShape> = plan.groups.iter().map(|g| g.shape.clone()).collect();
+        let pyr = GpuPyramid::with_groups(
             gpu,
-            "amplify",
-            &[
-                Const::Bool("ATTENUATE", params.attenuate),
-                Const::U32("WG_X", WG_X),
-            ],
-            &format!("{}\n{}", shaders::AMPLIFY_FN, shaders::AMPLIFY),
-            &[
-                Access::Read,
-                Access::Read,
-                Access::Read,
-                Access::ReadWrite,
-                Access::Uniform,
-            ],
+            fft,
+            plan.bank(),
+            params.keep_highpass,
+            Some(&plan.pad),
+            shapes.clone(),
         )?;
-        let blur_setup = if params.sigma > 0.0 {
-            let (radius, w) = gaussian_weights(params.sigma);
-            // Four weights to a vec4 (a uniform array's stride is 16 bytes), zeros up to
-            // RADIUS + BLUR_OUT - 1 (the blocked kernel reads that far).
-            let wq = (radius + BLUR_OUT).div_ceil(4);
-            let mut packed = vec![[0.0f32; 4]; wq];
-            for (k, &v) in w.iter().enumerate() {
-                packed[k / 4][k % 4] = v;
-            }
-            let acc = [
-                Access::Read,
-                Access::ReadWrite,
-                Access::ReadWrite,
-                Access::Uniform,
-                Access::Uniform,
-            ];
-            let mk = |mode: u32| {
-                element_kernel(
-                    gpu,
-                    "phase blur",
-                    &[
-                        Const::U32("MODE", mode),
-                        Const::U32("RADIUS", radius as u32),
-                        Const::U32("WQ", wq as u32),
-                        Const::U32("OUT", BLUR_OUT as u32),
-                        Const::U32("WG_X", WG_X),
-                    ],
-                    shaders::BLUR,
-                    &acc,
-                )
-            };
-            Some(((mk(0)?, mk(1)?), gpu.buffer_from("blur weights", &packed)?))
+        let layouts: Vec<_> = plan.groups.iter().map(|g| g.state_layout).collect();
+        let phase = PhaseStage::new(
+            gpu,
+            plan.phase.clone(),
+            &plan.coefficient_counts(),
+            &layouts,
+            &active,
+        )?;
+        let amp = Amplify::new(gpu, &params.alphas, params.attenuate)?;
+        let blur = if params.sigma > 0.0 {
+            let bufs: Vec<Option<(&GpuBuffer, &GpuBuffer)>> = (0..n_groups)
+                .map(|g| {
+                    (active[g] && plan.groups[g].dataflow == Dataflow::Separate)
+                        .then(|| (pyr.coefficients(g), phase.filtered_phase(g)))
+                })
+                .collect();
+            Some(Blur::new(gpu, params.sigma, &shapes, &bufs)?)
         } else {
             None
         };
-        let sos_buf = gpu.buffer_from("biquad sections", &sos)?;
-        let bintw_stride = if bintw_uniform { 16 } else { 8 };
-        let bintw = gpu.buffer("ideal bin twiddles", (nbins * bintw_stride) as u64)?;
-        let scale = if bins.is_empty() {
-            1.0
-        } else {
-            2.0 / clip_len as f32
-        };
-        let mut levels = Vec::new();
-        // [group][α] while building; stored as [α][group].
-        let mut collapse_ffts: Vec<Vec<Option<BoundFft>>> = Vec::new();
-        // One α, streaming filter, no blur: phase difference, Butterworth update and
-        // amplification all ride in the collapse's first band FFT pass where it is fusable.
-        let streaming_fusion = matches!(params.temporal, Temporal::Butterworth { .. })
-            && params.alphas.len() == 1
-            && params.sigma == 0.0;
-        let mut phase_fused = Vec::new();
-        for (l, shape) in pyr.shapes().into_iter().enumerate() {
-            let n = shape.coefficients();
-            let refc = gpu.buffer("reference coefficients", (n * 8) as u64)?;
-            // The fused collapse pass keeps the filtered phase in registers: the buffer is for
-            // the separate phase and amplify kernels, allocated in full only where they run.
-            let dphi_bytes = (n * 4) as u64;
-            let mut dphi = gpu.buffer(
-                "filtered phase",
-                if streaming_fusion { 4 } else { dphi_bytes },
-            )?;
-            let state_len = match (active[l], params.temporal) {
-                (false, _) => 0,
-                // f16: one u32 holds a section's (z1, z2).
-                (true, Temporal::Butterworth { .. }) if f16_state => nsec * n,
-                (true, Temporal::Butterworth { .. }) => 2 * nsec * n,
-                (true, Temporal::Ideal) => 2 * bins.len() * n,
-            };
-            let state = gpu.buffer("temporal state", (state_len.max(2) * 4) as u64)?;
-            let (phase_groups, gx) = gpu.grid((n as u64).div_ceil(WG_X as u64))?;
-            let pp = gpu.buffer_from(
-                "phase params",
-                &[PhaseParams {
-                    n: n as u32,
-                    grid_x: gx,
-                    pad0: 0,
-                    scale,
-                }],
-            )?;
-            let coef = pyr.coefficients(l);
-            let mut keep = Vec::new();
-            let mut amp_params = Vec::new();
-            let mut amp_ffts = Vec::new();
-            for &alpha in &params.alphas {
-                let ap = gpu.buffer_from(
-                    "amplify params",
-                    &[AmpParams {
-                        n: n as u32,
-                        grid_x: gx,
-                        alpha: alpha as f32,
-                        pad0: 0,
-                    }],
-                )?;
-                let amp = AmpBuffers {
-                    coef,
-                    dphi: &dphi,
-                    refc: &refc,
-                    params: &ap,
-                    attenuate: params.attenuate,
-                };
-                let amplified = if streaming_fusion {
-                    Amplified::Streaming(PhaseAmpBuffers {
-                        amp,
-                        state: &state,
-                        sos: &sos_buf,
-                        nsec: nsec as u32,
-                        f16_state,
-                    })
-                } else {
-                    Amplified::Filtered(amp)
-                };
-                amp_ffts.push(pyr.bind_amplified_collapse(gpu, fft, l, amplified)?);
-                amp_params.push(ap);
+        let bind = |p: &TransformPlan, io: TransformIo<'_>| fft.bind_plan(gpu, p, &io);
+        let mut groups = Vec::with_capacity(n_groups);
+        for (g, gp) in plan.groups.iter().enumerate() {
+            if !active[g] {
+                groups.push(None);
+                continue;
             }
-            let fused = streaming_fusion && amp_ffts.iter().all(Option::is_some);
-            phase_fused.push(fused);
-            if dphi.size() < dphi_bytes && !fused {
-                dphi = gpu.buffer("filtered phase", dphi_bytes)?;
-            }
-            let phase_bind = gpu.bind(
-                &k_phase,
-                [
-                    coef.into(),
-                    (&refc).into(),
-                    (&state).into(),
-                    (&dphi).into(),
-                    (&sos_buf).into(),
-                    (&bintw).into(),
-                    (&pp).into(),
-                ],
-            )?;
-            let mut amp_binds = Vec::new();
-            for ap in amp_params {
-                amp_binds.push(gpu.bind(
-                    &k_amp,
-                    [
-                        coef.into(),
-                        (&refc).into(),
-                        (&dphi).into(),
-                        pyr.processed(l).into(),
-                        (&ap).into(),
-                    ],
-                )?);
-                keep.push(ap);
-            }
-            let mut blur_groups = [[0u32; 3]; 2];
-            let blur_binds = match &blur_setup {
-                Some(((k0, k1), weights)) => {
-                    let tmp = gpu.buffer("blur scratch", (n * 8) as u64)?;
-                    let (hb, wb, kk) = (shape.height, shape.width, shape.count());
-                    // Horizontal: hb lines of wb; vertical: wb lines of hb; BLUR_OUT per
-                    // invocation along the line.
-                    let mut bind = |mode: usize, k: &Kernel| -> Result<Bindings> {
-                        let len = if mode == 0 { wb } else { hb };
-                        let lines = if mode == 0 { hb } else { wb };
-                        let inv = (kk * lines * len.div_ceil(BLUR_OUT)) as u64;
-                        let (groups, gx) = gpu.grid(inv.div_ceil(WG_X as u64))?;
-                        blur_groups[mode] = groups;
-                        let bp = gpu.buffer_from(
-                            "blur params",
-                            &[BlurParams {
-                                hb: hb as u32,
-                                wb: wb as u32,
-                                k: kk as u32,
-                                grid_x: gx,
-                            }],
-                        )?;
-                        let b = gpu.bind(
-                            k,
-                            [
-                                coef.into(),
-                                (&dphi).into(),
-                                (&tmp).into(),
-                                weights.into(),
-                                (&bp).into(),
-                            ],
-                        )?;
-                        keep.push(bp);
-                        Ok(b)
-                    };
-                    let (b0, b1) = (bind(0, k0)?, bind(1, k1)?);
-                    keep.push(tmp);
-                    Some((b0, b1))
+            let analysis = match &gp.analysis_columns {
+                Some(p) => {
+                    let hook = phase.accumulate_store(g)?;
+                    Some(bind(
+                        p,
+                        TransformIo {
+                            input: Some(pyr.rows(g)),
+                            store: Some(&hook),
+                            ..Default::default()
+                        },
+                    )?)
                 }
                 None => None,
             };
-            collapse_ffts.push(amp_ffts);
-            keep.push(state);
-            keep.push(pp);
-            levels.push(LevelState {
-                shape,
-                dphi,
-                refc,
-                phase_bind,
-                phase_groups,
-                amp_binds,
-                blur_binds,
-                blur_groups,
-                _keep: keep,
-            });
+            let acc_hook = pyr.accumulate_hook(g, gp.last);
+            let last = if gp.accumulate_kernel {
+                bind(
+                    &gp.collapse_last,
+                    TransformIo {
+                        input: Some(pyr.work(g)),
+                        output: Some(pyr.work(g)),
+                        ..Default::default()
+                    },
+                )?
+            } else {
+                bind(
+                    &gp.collapse_last,
+                    TransformIo {
+                        input: Some(pyr.work(g)),
+                        store: Some(&acc_hook),
+                        ..Default::default()
+                    },
+                )?
+            };
+            let accumulate = if gp.accumulate_kernel {
+                Some(pyr.accumulate_step(gpu, g)?)
+            } else {
+                None
+            };
+            let (round_trip, phase_kernel, firsts) = match gp.dataflow {
+                Dataflow::RoundTrip => {
+                    let hook = phase.fused_between(g, &amp, 0);
+                    let rt = bind(
+                        gp.round_trip.as_ref().expect("planned"),
+                        TransformIo {
+                            input: Some(pyr.rows(g)),
+                            output: Some(pyr.work(g)),
+                            between: Some(&hook),
+                            ..Default::default()
+                        },
+                    )?;
+                    (Some(rt), None, Vec::new())
+                }
+                Dataflow::Fused | Dataflow::Separate => {
+                    let (source, kernel) = if gp.dataflow == Dataflow::Fused {
+                        (Source::Filter, None)
+                    } else {
+                        (
+                            Source::Stored,
+                            Some(phase.bind(gpu, g, pyr.coefficients(g), PhaseOp::Filter)?),
+                        )
+                    };
+                    let mut firsts = Vec::new();
+                    for a in 0..params.alphas.len() {
+                        let hook = phase.fused_load(g, source, &amp, a, pyr.coefficients(g));
+                        firsts.push(bind(
+                            gp.collapse_first.as_ref().expect("planned"),
+                            TransformIo {
+                                output: Some(pyr.work(g)),
+                                load: Some(&hook),
+                                ..Default::default()
+                            },
+                        )?);
+                    }
+                    (None, kernel, firsts)
+                }
+            };
+            groups.push(Some(GroupExec {
+                analysis,
+                phase_kernel,
+                round_trip,
+                firsts,
+                last,
+                accumulate,
+            }));
         }
-        let mut by_alpha: Vec<Vec<Option<BoundFft>>> =
-            (0..params.alphas.len()).map(|_| Vec::new()).collect();
-        for per_group in collapse_ffts {
-            for (a, f) in per_group.into_iter().enumerate() {
-                by_alpha[a].push(f);
-            }
-        }
+        let (height, width) = (plan.height, plan.width);
+        let clip_len = plan.clip_len;
         Ok(Magnifier {
-            collapse_ffts: by_alpha,
-            phase_fused,
-            params: params.clone(),
-            bank,
-            pyr,
-            levels,
-            k_phase,
-            k_phase_synth,
-            k_amp,
-            k_blur: blur_setup.map(|(k, _)| k),
-            bintw,
-            bintw_uniform,
-            bins,
-            clip_len,
-            has_reference: false,
-            analysed: 0,
-            pushed: 0,
-            denoise: None,
             downloads: (0..FRAMES_IN_FLIGHT)
                 .map(|_| {
                     (0..params.alphas.len())
@@ -743,11 +444,28 @@ impl Magnifier {
                         .collect()
                 })
                 .collect(),
-            active,
+            plan,
+            params,
+            pyr,
+            phase,
+            _amp: amp,
+            blur,
+            groups,
+            plain: OnceLock::new(),
+            clip_len,
+            has_reference: false,
+            analysed: 0,
+            pushed: 0,
+            denoise: None,
             with_residual,
             queue: Default::default(),
             next_slot: 0,
         })
+    }
+
+    /// The plan this magnifier follows.
+    pub fn magnify_plan(&self) -> &MagnifyPlan {
+        &self.plan
     }
 
     /// Enhance every magnified frame on the GPU before it is read back (2-D Wiener or TVD, on
@@ -772,8 +490,8 @@ impl Magnifier {
     }
 
     /// The filter bank in use.
-    pub fn bank(&self) -> &FilterBank {
-        &self.bank
+    pub fn bank(&self) -> &crate::pyramid::FilterBank {
+        self.plan.bank()
     }
 
     /// The GPU pyramid (for trackers that reuse it).
@@ -808,31 +526,21 @@ impl Magnifier {
         self.upload(gpu, luma)?;
         let mut b = Batch::new();
         self.pyr.encode_build(&mut b);
-        for (l, s) in self.levels.iter().enumerate() {
-            let c = self.pyr.coefficients(l);
-            b.copy(c, 0, &s.refc, 0, c.size());
+        for g in 0..self.groups.len() {
+            let c = self.pyr.coefficients(g);
+            b.copy(c, 0, self.phase.reference(g), 0, c.size());
         }
         gpu.submit(&b);
         self.has_reference = true;
         Ok(())
     }
 
-    fn write_bintw(&self, gpu: &Gpu, t: usize, sign: f64) {
-        let tw: Vec<[f32; 2]> = self
-            .bins
+    /// The band groups this magnifier processes, with their indices.
+    fn active_groups(&self) -> impl Iterator<Item = (usize, &GroupExec)> {
+        self.groups
             .iter()
-            .map(|&j| {
-                let m = (j * t) % self.clip_len;
-                let th = sign * 2.0 * std::f64::consts::PI * m as f64 / self.clip_len as f64;
-                [th.cos() as f32, th.sin() as f32]
-            })
-            .collect();
-        if self.bintw_uniform {
-            let padded: Vec<[f32; 4]> = tw.iter().map(|w| [w[0], w[1], 0.0, 0.0]).collect();
-            gpu.write(&self.bintw, 0, &padded);
-        } else {
-            gpu.write(&self.bintw, 0, &tw);
-        }
+            .enumerate()
+            .filter_map(|(g, e)| e.as_ref().map(|e| (g, e)))
     }
 
     /// Ideal filter, pass 1: accumulate frame `t` (0-based, all `clip_len` frames in any order).
@@ -850,62 +558,85 @@ impl Magnifier {
             ));
         }
         self.upload(gpu, luma)?;
-        self.write_bintw(gpu, t, -1.0);
+        self.phase.write_bin_twiddles(gpu, t, -1.0);
         let mut b = Batch::new();
-        self.pyr.encode_build(&mut b);
-        b.stage("phase: ideal accumulate");
-        for (_, s) in self.active_groups() {
-            b.dispatch(&self.k_phase, &s.phase_bind, s.phase_groups);
-        }
+        self.encode_analysis(&mut b);
         gpu.submit(&b);
         self.analysed += 1;
         Ok(())
     }
 
-    /// The band groups this magnifier processes, with their indices.
-    fn active_groups(&self) -> impl Iterator<Item = (usize, &LevelState)> {
-        self.levels
-            .iter()
-            .enumerate()
-            .filter(|(g, _)| self.active[*g])
-    }
-
-    fn encode_phase<'a>(&'a self, b: &mut Batch<'a>) {
-        b.stage("phase: temporal filter");
-        let k = self.k_phase_synth.as_ref().unwrap_or(&self.k_phase);
-        for (g, s) in self.active_groups() {
-            if !self.phase_fused[g] {
-                b.dispatch(k, &s.phase_bind, s.phase_groups);
-            }
-        }
-        if let (Some((k0, k1)), true) = (&self.k_blur, self.params.sigma > 0.0) {
-            b.stage("phase: blur");
-            for (_, s) in self.active_groups() {
-                let (b0, b1) = s.blur_binds.as_ref().expect("blur bindings");
-                b.dispatch(k0, b0, s.blur_groups[0]);
-                b.dispatch(k1, b1, s.blur_groups[1]);
+    fn encode_analysis<'a>(&'a self, b: &mut Batch<'a>) {
+        self.pyr.encode_frame_fft(b);
+        b.stage(plan::STAGE_BANDS);
+        for (g, e) in self.active_groups() {
+            self.pyr.build_rows(g).encode(b);
+            if let Some(a) = &e.analysis {
+                a.encode(b);
             }
         }
     }
 
-    /// Amplify into the processed bands, for the groups whose collapse does not load the
-    /// amplified coefficients itself (see [`GpuPyramid::bind_amplified_collapse`]).
-    fn encode_amplify<'a>(&'a self, b: &mut Batch<'a>, a: usize) {
-        b.stage("amplify");
-        for (g, s) in self.active_groups() {
-            if self.collapse_ffts[a][g].is_none() {
-                b.dispatch(&self.k_amp, &s.amp_binds[a], s.phase_groups);
+    /// The build and the phase stage of one frame.
+    fn encode_front<'a>(&'a self, b: &mut Batch<'a>) {
+        self.pyr.encode_frame_fft(b);
+        b.stage(plan::STAGE_BANDS);
+        for (g, _) in self.active_groups() {
+            self.pyr.build_rows(g).encode(b);
+            if self.plan.groups[g].dataflow != Dataflow::RoundTrip {
+                self.pyr.build_columns(g).encode(b);
+            }
+        }
+        let phase_work = self
+            .active_groups()
+            .any(|(_, e)| e.round_trip.is_some() || e.phase_kernel.is_some());
+        if phase_work {
+            b.stage(plan::STAGE_PHASE);
+            for (g, e) in self.active_groups() {
+                if let Some(rt) = &e.round_trip {
+                    rt.encode(b);
+                }
+                if let Some(k) = &e.phase_kernel {
+                    k.encode(b);
+                }
+                if let Some(bl) = &self.blur {
+                    bl.encode(b, g);
+                }
             }
         }
     }
 
+    /// The collapse of α number `a`.
     fn encode_collapse<'a>(&'a self, b: &mut Batch<'a>, a: usize) {
-        self.pyr.encode_collapse_part(
-            b,
-            Some(&self.active),
-            self.with_residual,
-            Some(&self.collapse_ffts[a]),
-        );
+        self.pyr.encode_collapse_start(b, self.with_residual);
+        for (_, e) in self.active_groups() {
+            if let Some(f) = e.firsts.get(a) {
+                f.encode(b);
+            }
+            e.last.encode(b);
+            if let Some((k, bind, groups, t)) = &e.accumulate {
+                b.dispatch_traffic(k, bind, *groups, *t);
+            }
+        }
+        self.pyr.encode_collapse_finish(b);
+    }
+
+    /// What one streaming frame records, per stage (dispatches and declared traffic), without
+    /// running it: what the plan's [`TrafficModel`] must equal.
+    pub fn encoded_traffic(&self) -> Vec<StageTraffic> {
+        let mut b = Batch::new();
+        self.encode_front(&mut b);
+        for a in 0..self.params.alphas.len() {
+            self.encode_collapse(&mut b, a);
+        }
+        b.traffic()
+    }
+
+    /// What one analysis frame of the ideal filter records.
+    pub fn encoded_analysis_traffic(&self) -> Vec<StageTraffic> {
+        let mut b = Batch::new();
+        self.encode_analysis(&mut b);
+        b.traffic()
     }
 
     /// Process frame `t` and return one magnified luma frame per α (same scale as the input).
@@ -948,10 +679,8 @@ impl Magnifier {
         for a in 0..self.params.alphas.len() {
             let mut b = Batch::new();
             if a == 0 {
-                self.pyr.encode_build(&mut b);
-                self.encode_phase(&mut b);
+                self.encode_front(&mut b);
             }
-            self.encode_amplify(&mut b, a);
             self.encode_collapse(&mut b, a);
             if timed {
                 times.extend(gpu.submit_timed(&b)?);
@@ -985,7 +714,7 @@ impl Magnifier {
                     ),
                 ));
             }
-            self.write_bintw(gpu, t, 1.0);
+            self.phase.write_bin_twiddles(gpu, t, 1.0);
         }
         self.upload(gpu, luma)
     }
@@ -995,10 +724,8 @@ impl Magnifier {
         let slot = self.next_slot;
         self.next_slot = (slot + 1) % FRAMES_IN_FLIGHT;
         let mut b = Batch::new();
-        self.pyr.encode_build(&mut b);
-        self.encode_phase(&mut b);
+        self.encode_front(&mut b);
         for (a, dl) in self.downloads[slot].iter().enumerate() {
-            self.encode_amplify(&mut b, a);
             self.encode_collapse(&mut b, a);
             b.download(self.pyr.frame_out(), dl);
         }
@@ -1062,82 +789,89 @@ impl Magnifier {
         self.collect(gpu).map(Some)
     }
 
-    /// Reconstruct frame `luma` with no phase change (α = 0 path without the temporal filter):
-    /// the frame minus its high-pass residual content (plus it, with `keep_highpass`).
+    /// Reconstruct frame `luma` with no phase change: the frame minus its high-pass residual
+    /// content (plus it, with `keep_highpass`).
     pub fn reconstruct(&self, gpu: &Gpu, luma: &[f32]) -> Result<Vec<f32>> {
         self.upload(gpu, luma)?;
+        if self.plain.get().is_none() {
+            let fft = FftEngine::with_config(self.plan.fft);
+            let mut v = Vec::new();
+            for (g, gp) in self.plan.groups.iter().enumerate() {
+                let layout = match gp.last {
+                    crate::pyramid::gpu::Last::Columns => {
+                        crate::pyramid::gpu::rows_layout(&gp.shape)
+                    }
+                    crate::pyramid::gpu::Last::Rows => {
+                        crate::pyramid::gpu::columns_layout(&gp.shape)
+                    }
+                };
+                let spec = TransformSpec {
+                    in_place: false,
+                    ..TransformSpec::plain(layout, crate::fft::Direction::Forward)
+                };
+                let p = fft.plan(gpu, spec)?;
+                v.push(fft.bind_plan(
+                    gpu,
+                    &p,
+                    &TransformIo {
+                        input: Some(self.pyr.coefficients(g)),
+                        output: Some(self.pyr.work(g)),
+                        ..Default::default()
+                    },
+                )?);
+            }
+            let _ = self.plain.set(v);
+        }
+        let plain = self.plain.get().expect("set");
         let mut b = Batch::new();
         self.pyr.encode_build(&mut b);
-        self.pyr.encode_passthrough(&mut b);
-        self.pyr.encode_collapse(&mut b);
+        self.pyr.encode_collapse_start(&mut b, true);
+        for (g, first) in plain.iter().enumerate() {
+            first.encode(&mut b);
+            match &self.groups[g] {
+                Some(e) => {
+                    e.last.encode(&mut b);
+                    if let Some((k, bind, groups, t)) = &e.accumulate {
+                        b.dispatch_traffic(k, bind, *groups, *t);
+                    }
+                }
+                None => {
+                    return Err(Error::param(
+                        "band groups",
+                        "reconstruction needs a magnifier of every band group",
+                    ))
+                }
+            }
+        }
+        self.pyr.encode_collapse_finish(&mut b);
         gpu.submit(&b);
         gpu.read::<f32>(self.pyr.frame_out(), 0, luma.len())
     }
 
-    /// Read back level `l`'s band coefficients of the last built frame (K images, complex).
-    pub fn read_coefficients(&self, gpu: &Gpu, l: usize) -> Result<Vec<[f32; 2]>> {
-        let n = self.levels[l].shape.coefficients();
-        gpu.read(self.pyr.coefficients(l), 0, n)
+    /// Band coefficients of group `g` of the frame last uploaded (its pyramid is built again;
+    /// K images, complex).
+    pub fn read_coefficients(&self, gpu: &Gpu, g: usize) -> Result<Vec<[f32; 2]>> {
+        let mut b = Batch::new();
+        self.pyr.encode_build(&mut b);
+        gpu.submit(&b);
+        let n = self.plan.groups[g].shape.coefficients();
+        gpu.read(self.pyr.coefficients(g), 0, n)
     }
 
-    /// The filtered phase of every coefficient of level `l` after the last frame: band-passed
+    /// The filtered phase of every coefficient of group `g` after the last frame: band-passed
     /// phase difference to the reference, radians, blurred when `sigma > 0` (layout of
-    /// [`Magnifier::read_coefficients`]). `None` where the phase update runs inside the
-    /// collapse's first pass and is never stored.
-    pub fn read_filtered_phase(&self, gpu: &Gpu, l: usize) -> Result<Option<Vec<f32>>> {
-        if self.phase_fused[l] {
+    /// [`Magnifier::read_coefficients`]). `None` where the dataflow computes it inside a band
+    /// transform and never stores it.
+    pub fn read_filtered_phase(&self, gpu: &Gpu, g: usize) -> Result<Option<Vec<f32>>> {
+        if self.plan.groups[g].dataflow != Dataflow::Separate {
             return Ok(None);
         }
-        let n = self.levels[l].shape.coefficients();
-        gpu.read(&self.levels[l].dphi, 0, n).map(Some)
+        let n = self.plan.groups[g].shape.coefficients();
+        gpu.read(self.phase.filtered_phase(g), 0, n).map(Some)
     }
 
     /// Frames pushed so far.
     pub fn frames_pushed(&self) -> usize {
         self.pushed
     }
-}
-
-/// Split the band groups into passes whose temporal state fits `budget_bytes` of device memory
-/// (each group's own state must fit one storage binding of `max_binding` bytes). Butterworth
-/// state does not grow with the clip and always takes one pass.
-pub fn plan_group_passes(
-    bank: &FilterBank,
-    params: &MagnifyParams,
-    clip_len: usize,
-    budget_bytes: u64,
-    max_binding: u64,
-) -> Result<Vec<Vec<bool>>> {
-    let shapes = crate::pyramid::gpu::level_shapes(bank);
-    if params.temporal != Temporal::Ideal {
-        return Ok(vec![vec![true; shapes.len()]]);
-    }
-    let bins = ideal_kept_bins(clip_len, params.fps, params.band.0, params.band.1)?
-        .into_iter()
-        .filter(|&j| 2 * j < clip_len)
-        .count() as u64;
-    let mut passes: Vec<Vec<bool>> = Vec::new();
-    let mut used = 0u64;
-    for (g, s) in shapes.iter().enumerate() {
-        let bytes = s.coefficients() as u64 * 8 * bins;
-        if bytes > max_binding || bytes > budget_bytes {
-            return Err(Error::param(
-                "temporal",
-                format!(
-                    "the ideal filter over {clip_len} frames keeps {bins} DFT bins per coefficient: \
-                     one band group alone needs {:.0} MiB, over the {:.0} MiB allowed; use \
-                     --temporal butterworth (constant memory) or a shorter clip",
-                    bytes as f64 / 1048576.0,
-                    (max_binding.min(budget_bytes)) as f64 / 1048576.0
-                ),
-            ));
-        }
-        if passes.is_empty() || used.saturating_add(bytes) > budget_bytes {
-            passes.push(vec![false; shapes.len()]);
-            used = 0;
-        }
-        passes.last_mut().expect("a pass")[g] = true;
-        used += bytes;
-    }
-    Ok(passes)
 }

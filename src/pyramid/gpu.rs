@@ -1,33 +1,34 @@
 //! The complex steerable pyramid on the GPU: build (frame → cropped, oriented complex bands)
 //! and collapse (bands → frame), for one frame size, with every buffer and pipeline made once.
 //!
-//! Build: one forward FFT of the frame; per band group (the bands of a level with one crop
-//! size) the spectrum is cropped and multiplied by all K filters and one batched inverse FFT at
-//! the crop size gives the K band images. Collapse: the residual `spectrum · lo²` (`+ hi²` with
-//! `keep_highpass`) starts the accumulator; per group one batched forward FFT of the processed
-//! bands adds `2 · filter · band` into it; one inverse FFT; the real part is the frame.
-//!
-//! Where the band transforms run as global passes (CPU adapters) the crop-and-multiply is the
-//! inverse FFT's first pass and the accumulation the forward FFT's last pass
-//! ([`FftEngine::bind_2d_band_load`], [`FftEngine::bind_2d_band_accumulate`]); the magnifier
-//! can also move amplification into the forward FFT's first pass
-//! ([`GpuPyramid::bind_amplified_collapse`]). Otherwise they are separate dispatches.
-
-use std::sync::Arc;
+//! Build: one forward FFT of the frame; per band group (bands of a level with one crop size,
+//! or a slice of them, see [`split_groups`]) one batched inverse FFT at the crop size gives
+//! the band images: its row transforms load `spectrum · filter` through this stage's load
+//! hook ([`GpuPyramid::band_load_hook`]) and skip the crop rows where every filter is zero
+//! ([`BandSupport`]). Collapse: the residual `spectrum · lo²` (`+ hi²` with `keep_highpass`)
+//! starts the accumulator; per group one batched forward FFT of the processed bands adds
+//! `2 · filter · band` of all its bands into it through this stage's reducing store hook
+//! ([`GpuPyramid::accumulate_hook`]); one inverse FFT; the real part is the frame. The
+//! magnifier composes its own transforms from these hooks and buffers
+//! ([`crate::magnify::plan`]); [`GpuPyramid::encode_build`] is the plain build (reference
+//! frames, trackers).
 
 use bytemuck::{Pod, Zeroable};
 
 use super::filters::FilterBank;
 use super::pad::PadPlan;
 use crate::error::Result;
-use crate::fft::{Amplified, BandBuffers, BandSupport, BoundFft, Direction, FftEngine, Images};
-use crate::gpu::{Access, Batch, Bindings, Gpu, GpuBuffer, Kernel};
-use crate::shaders::{self, Const};
+use crate::fft::{
+    BoundFft, Direction, FftEngine, Hook, HookCode, HookTraffic, Images, LoadSpec, Skip, StoreSpec,
+    Strided, TransformIo, TransformSpec,
+};
+use crate::gpu::{Access, Batch, BindingDecl, Bindings, Gpu, GpuBuffer, KernelSource, Traffic};
+use crate::shaders;
 
 /// Invocations per workgroup of the element-wise pyramid kernels.
 pub const WG_X: u32 = 64;
 
-/// Host twin of WGSL `BandParams` (`shaders/common/band_index.wgsl`).
+/// Host twin of WGSL `BandParams` (`shaders/pyramid/band_index.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct BandParams {
@@ -39,17 +40,17 @@ pub struct BandParams {
     pub hb: u32,
     /// Crop columns.
     pub wb: u32,
-    /// Orientations in the level.
+    /// Orientations in the group.
     pub k: u32,
     /// Dispatch grid x extent (workgroups).
     pub grid_x: u32,
-    /// `1 / hb` in f32 (division-free row split in the fused band load).
+    /// `1 / hb` in f32 (division-free crop row of a band row).
     pub inv_hb: f32,
     /// Padding.
     pub pad1: u32,
 }
 
-/// Host twin of WGSL `FrameParams` (`shaders/frame.wgsl`).
+/// Host twin of WGSL `FrameParams` (`shaders/pyramid/frame.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct FrameParams {
@@ -67,7 +68,7 @@ pub struct FrameParams {
     pub top: u32,
     /// Columns left of the frame.
     pub left: u32,
-    /// 0 none, 1 zero, 2 reflect.
+    /// 0 none, 1 zero, 2 reflect, 3 replicate.
     pub pad_mode: u32,
 }
 
@@ -87,9 +88,10 @@ impl FrameParams {
     }
 }
 
-/// A group of bands stored and transformed together on the GPU: the bands of one level whose
-/// crops have the same size (most levels are one group; oriented crops can differ in shape).
-#[derive(Clone, Debug, PartialEq, Eq)]
+/// A group of bands stored and transformed together on the GPU: bands of one level whose
+/// crops have the same size (most levels are one group; oriented crops can differ in shape,
+/// and a group too large for one storage binding is split into slices of its bands).
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
 pub struct LevelShape {
     /// Level index, 0 = finest.
     pub level: usize,
@@ -113,69 +115,55 @@ impl LevelShape {
     }
 }
 
-struct Level {
-    shape: LevelShape,
-    coef: GpuBuffer,
-    out: GpuBuffer,
-    /// Crop-and-multiply dispatch before the band inverse FFT (`None`: fused into its first
-    /// pass).
-    extract: Option<(Bindings, [u32; 3])>,
-    /// Accumulate dispatch after the band forward FFT (`None`: fused into its last pass).
-    accumulate: Option<(Bindings, [u32; 3])>,
-    band_inverse: BoundFft,
-    band_forward: BoundFft,
-    filt: GpuBuffer,
-    accumulate_params: GpuBuffer,
-    /// Where the group's filters are non-zero (the fused transforms skip the rest).
-    support: BandSupport,
-    _keep: Vec<GpuBuffer>,
+/// Which crop rows and columns of a band group's filters hold any non-zero gain.
+///
+/// The build's row transforms run only over live rows (a dead spectrum row is zero, and so is
+/// its transform: they write a buffer whose dead rows stay zero), and the collapse skips what
+/// its accumulate multiplies by zero gains. Skipping is exact. Pyramid filters are one-sided
+/// wedges, so at 1000×500 half-octave K = 8 19 % of the rows and of the columns are dead
+/// (weighted by coefficients; 18-20 % on every large level).
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct BandSupport {
+    /// `count · height`: band b's crop row i (FFT order) at `b·height + i`.
+    pub rows: Vec<bool>,
+    /// `count · width`: band b's crop column j at `b·width + j`.
+    pub cols: Vec<bool>,
 }
 
-/// Compile (or fetch) a kernel made from constants and parts.
-pub(crate) fn element_kernel(
-    gpu: &Gpu,
-    label: &str,
-    consts: &[Const],
-    body: &str,
-    accesses: &[Access],
-) -> Result<Arc<Kernel>> {
-    let src = shaders::compose(consts, &[shaders::COMPLEX, body]);
-    Ok(Arc::new(gpu.kernel(label, &src, accesses)?))
-}
+impl BandSupport {
+    /// The support of `count` row-major `height × width` filters stored one after another.
+    pub fn from_filters(filters: &[f32], count: usize, height: usize, width: usize) -> BandSupport {
+        assert_eq!(filters.len(), count * height * width, "filter storage size");
+        let mut rows = vec![false; count * height];
+        let mut cols = vec![false; count * width];
+        for b in 0..count {
+            for i in 0..height {
+                let row = &filters[(b * height + i) * width..(b * height + i + 1) * width];
+                for (j, &g) in row.iter().enumerate() {
+                    if g != 0.0 {
+                        rows[b * height + i] = true;
+                        cols[b * width + j] = true;
+                    }
+                }
+            }
+        }
+        BandSupport { rows, cols }
+    }
 
-/// The pyramid of one frame size on the GPU.
-pub struct GpuPyramid {
-    height: usize,
-    width: usize,
-    plan: PadPlan,
-    levels: Vec<Level>,
-    frame_in: GpuBuffer,
-    frame_out: GpuBuffer,
-    spectrum: GpuBuffer,
-    acc: GpuBuffer,
-    k_band_build: Arc<Kernel>,
-    k_band_collapse: Arc<Kernel>,
-    k_load: Arc<Kernel>,
-    k_resid: Arc<Kernel>,
-    k_store: Arc<Kernel>,
-    k_clear: Arc<Kernel>,
-    frame_in_bind: Bindings,
-    frame_out_bind: Bindings,
-    store_bind: Bindings,
-    frame_groups: [u32; 3],
-    store_groups: [u32; 3],
-    forward: BoundFft,
-    inverse: BoundFft,
-    _keep: Vec<GpuBuffer>,
-}
+    /// The support of a group of `bank`.
+    pub fn of_group(bank: &FilterBank, shape: &LevelShape) -> BandSupport {
+        BandSupport::from_filters(
+            &group_filters(bank, shape),
+            shape.count(),
+            shape.height,
+            shape.width,
+        )
+    }
 
-impl std::fmt::Debug for GpuPyramid {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("GpuPyramid")
-            .field("height", &self.height)
-            .field("width", &self.width)
-            .field("levels", &self.levels.len())
-            .finish()
+    /// Fraction of rows and of columns that are live.
+    pub fn live_fractions(&self) -> (f64, f64) {
+        let f = |v: &[bool]| v.iter().filter(|&&x| x).count() as f64 / v.len().max(1) as f64;
+        (f(&self.rows), f(&self.cols))
     }
 }
 
@@ -190,6 +178,16 @@ pub fn ifftshift_crop(centred: &[f64], h: usize, w: usize) -> Vec<f32> {
         }
     }
     out
+}
+
+/// The filters of a group in FFT order, band after band.
+pub fn group_filters(bank: &FilterBank, shape: &LevelShape) -> Vec<f32> {
+    let (hb, wb) = (shape.height, shape.width);
+    let mut filt = Vec::with_capacity(shape.coefficients());
+    for &b in &shape.bands {
+        filt.extend(ifftshift_crop(&bank.bands[b].filter, hb, wb));
+    }
+    filt
 }
 
 /// Group the bank's bands by level and crop size (each group is batched in one dispatch).
@@ -221,16 +219,467 @@ pub fn level_shapes(bank: &FilterBank) -> Vec<LevelShape> {
     groups
 }
 
+/// Split groups whose bands hold more than `max_bands_area(height, width)` bands into slices
+/// of about equal size (the collapse of slices of one level sums like that of the whole).
+pub fn split_groups(
+    groups: Vec<LevelShape>,
+    max_bands: impl Fn(&LevelShape) -> usize,
+) -> Vec<LevelShape> {
+    let mut out = Vec::new();
+    for g in groups {
+        let per = max_bands(&g).max(1);
+        if g.count() <= per {
+            out.push(g);
+            continue;
+        }
+        let slices = g.count().div_ceil(per);
+        let size = g.count().div_ceil(slices);
+        for chunk in g.bands.chunks(size) {
+            out.push(LevelShape {
+                bands: chunk.to_vec(),
+                ..g.clone()
+            });
+        }
+    }
+    out
+}
+
+/// The last transform of a collapse: rows or columns (where the accumulate store runs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Last {
+    /// Rows (columns first; the GPU dataflow).
+    Rows,
+    /// Columns (rows first; the CPU dataflow).
+    Columns,
+}
+
+/// The band rows of a group as a layout: one layout group per band (so a reducing store over
+/// rows sums the bands).
+pub fn rows_layout(shape: &LevelShape) -> Strided {
+    Strided::image_rows(shape.height, shape.width, shape.count())
+}
+
+/// The band columns of a group.
+pub fn columns_layout(shape: &LevelShape) -> Strided {
+    Strided::columns(shape.height, shape.width, shape.count(), 0)
+}
+
+/// Whether the load and accumulate hooks have two-element forms for a grid of `full_width`
+/// columns (their vec4 views of the spectrum need it even).
+pub fn pair_hooks(full_width: usize) -> bool {
+    full_width % 2 == 0
+}
+
+/// The build's row transforms: inverse, loading `spectrum · filter`, skipping dead rows,
+/// into a buffer only they write.
+pub fn build_rows_spec(
+    shape: &LevelShape,
+    support: &BandSupport,
+    full_width: usize,
+) -> TransformSpec {
+    TransformSpec {
+        layout: rows_layout(shape),
+        dir: Direction::Inverse,
+        round_trip: false,
+        load: LoadSpec::Hook {
+            pair: pair_hooks(full_width),
+        },
+        store: StoreSpec::Data,
+        skip: Skip::InputZero(support.rows.clone()),
+        in_place: false,
+    }
+}
+
+/// The build's column transforms: inverse, from the row buffer into `store`'s target.
+pub fn build_columns_spec(shape: &LevelShape, store: StoreSpec) -> TransformSpec {
+    TransformSpec {
+        layout: columns_layout(shape),
+        dir: Direction::Inverse,
+        round_trip: false,
+        load: LoadSpec::Data,
+        store,
+        skip: Skip::None,
+        in_place: false,
+    }
+}
+
+/// The reducing-store half of a collapse (forward, the transform that runs last): skipping
+/// what the filters zero.
+pub fn collapse_last_spec(
+    shape: &LevelShape,
+    support: &BandSupport,
+    last: Last,
+    full_width: usize,
+) -> TransformSpec {
+    let (layout, skip) = match last {
+        Last::Columns => (columns_layout(shape), support.cols.clone()),
+        Last::Rows => (rows_layout(shape), support.rows.clone()),
+    };
+    TransformSpec {
+        layout,
+        dir: Direction::Forward,
+        round_trip: false,
+        load: LoadSpec::Data,
+        store: StoreSpec::Reduce {
+            pair: last == Last::Columns && pair_hooks(full_width),
+        },
+        skip: Skip::OutputUnused(skip),
+        in_place: false,
+    }
+}
+
+/// Bytes per call of the band load hook: spectrum (8) and filter (4).
+pub const BAND_LOAD_TRAFFIC: HookTraffic = HookTraffic {
+    per_element: Traffic {
+        read: 12,
+        written: 0,
+    },
+    per_term: Traffic {
+        read: 0,
+        written: 0,
+    },
+    per_sum: Traffic {
+        read: 0,
+        written: 0,
+    },
+};
+
+/// Bytes of the accumulate hook: filter per term (4), accumulator read and written per sum.
+pub const ACCUMULATE_TRAFFIC: HookTraffic = HookTraffic {
+    per_element: Traffic {
+        read: 0,
+        written: 0,
+    },
+    per_term: Traffic {
+        read: 4,
+        written: 0,
+    },
+    per_sum: Traffic {
+        read: 8,
+        written: 8,
+    },
+};
+
+/// The band load hook's code (one- or two-element form).
+pub fn band_load_code(pair: bool) -> HookCode {
+    let mut functions = String::from(shaders::BAND_INDEX);
+    let bindings = if pair {
+        functions.push_str(
+            "
+// Elements e and e + 1 (e even) of the band storage: crop columns ia and ib = ia + 1 of band
+// row qa. Where both filters are zero the spectrum is not read; the spectrum is read as one
+// vec4 where the two columns are neighbours in it, else (the pair that straddles the wrap from
+// positive to negative frequencies) as two vec2.
+fn hook_load2(e: u32, qa: u32, ia: u32, qb: u32, ib: u32) -> vec4<f32> {
+    let row_off = band_row(pyr_bp, divmod_small(qa, pyr_bp.hb, pyr_bp.inv_hb).y) * pyr_bp.full_w;
+    let f = pyr_filt2[e >> 1u];
+    var v = vec4<f32>(0.0, 0.0, 0.0, 0.0);
+    if (any(f != vec2<f32>(0.0, 0.0))) {
+        let ca = row_off + band_col(pyr_bp, ia);
+        let cb = row_off + band_col(pyr_bp, ib);
+        var s: vec4<f32>;
+        if (cb == ca + 1u) {
+            s = pyr_spectrum4[ca >> 1u];
+        } else {
+            s = vec4<f32>(pyr_spectrum[ca], pyr_spectrum[cb]);
+        }
+        v = s * vec4<f32>(f.x, f.x, f.y, f.y);
+    }
+    return v;
+}
+",
+        );
+        vec![
+            BindingDecl::new("pyr_filt2", "array<vec2<f32>>", Access::Read),
+            BindingDecl::new("pyr_bp", "BandParams", Access::Uniform),
+            BindingDecl::new("pyr_spectrum4", "array<vec4<f32>>", Access::Read),
+            BindingDecl::new("pyr_spectrum", "array<vec2<f32>>", Access::Read),
+        ]
+    } else {
+        functions.push_str(
+            "
+// Element e of the band storage, crop column i of band row q (q % hb is the crop row). Where
+// the filter is zero (half the crop: bands are one-sided) the spectrum is not read.
+fn hook_load(e: u32, q: u32, i: u32) -> vec2<f32> {
+    let row_off = band_row(pyr_bp, divmod_small(q, pyr_bp.hb, pyr_bp.inv_hb).y) * pyr_bp.full_w;
+    let f = pyr_filt[e];
+    var v = vec2<f32>(0.0, 0.0);
+    if (f != 0.0) {
+        v = pyr_spectrum[row_off + band_col(pyr_bp, i)] * f;
+    }
+    return v;
+}
+",
+        );
+        vec![
+            BindingDecl::new("pyr_filt", "array<f32>", Access::Read),
+            BindingDecl::new("pyr_bp", "BandParams", Access::Uniform),
+            BindingDecl::new("pyr_spectrum", "array<vec2<f32>>", Access::Read),
+        ]
+    };
+    HookCode {
+        label: "band-load".into(),
+        functions,
+        bindings,
+    }
+}
+
+/// The accumulate hook's code: `2 · filter · band` of every band of the group summed into the
+/// spectrum at the crop element's place; the last transform runs over `last`.
+pub fn accumulate_code(last: Last, pair: bool) -> HookCode {
+    let mut functions = String::from(shaders::BAND_INDEX);
+    let pos = match last {
+        // q: crop column, i: crop row.
+        Last::Columns => "band_row(pyr_bp, i) * pyr_bp.full_w + band_col(pyr_bp, q)",
+        // q: crop row, i: crop column.
+        Last::Rows => "band_row(pyr_bp, q) * pyr_bp.full_w + band_col(pyr_bp, i)",
+    };
+    let bindings = if pair {
+        assert_eq!(
+            last,
+            Last::Columns,
+            "paired accumulate runs over column pairs"
+        );
+        functions.push_str(
+            "
+fn hook_term2(g: u32, e: u32, qa: u32, ia: u32, qb: u32, ib: u32, v: vec4<f32>) -> vec4<f32> {
+    return (2.0 * pyr_filt2[e >> 1u].xxyy) * v;
+}
+
+// Add v to the complex at spectrum element f (one half of a vec4).
+fn acc_half(f: u32, v: vec2<f32>) {
+    if (any(v != vec2<f32>(0.0, 0.0))) {
+        let a = pyr_acc4[f >> 1u];
+        pyr_acc4[f >> 1u] = select(vec4<f32>(a.xy, a.zw + v), vec4<f32>(a.xy + v, a.zw), (f & 1u) == 0u);
+    }
+}
+
+// Crop row ia of crop columns qa and qb = qa + 1. Outside every band's support the sums are
+// exactly zero and the accumulator is left alone.
+fn hook_store_sum2(qa: u32, ia: u32, qb: u32, ib: u32, s: vec4<f32>) {
+    if (any(s != vec4<f32>(0.0, 0.0, 0.0, 0.0))) {
+        let row = band_row(pyr_bp, ia) * pyr_bp.full_w;
+        let ca = row + band_col(pyr_bp, qa);
+        let cb = row + band_col(pyr_bp, qb);
+        if (cb == ca + 1u) {
+            pyr_acc4[ca >> 1u] = pyr_acc4[ca >> 1u] + s;
+        } else {
+            acc_half(ca, s.xy);
+            acc_half(cb, s.zw);
+        }
+    }
+}
+",
+        );
+        vec![
+            BindingDecl::new("pyr_filt2", "array<vec2<f32>>", Access::Read),
+            BindingDecl::new("pyr_bp", "BandParams", Access::Uniform),
+            BindingDecl::new("pyr_acc4", "array<vec4<f32>>", Access::ReadWrite),
+        ]
+    } else {
+        functions.push_str(&format!(
+            "
+fn hook_term(g: u32, e: u32, q: u32, i: u32, v: vec2<f32>) -> vec2<f32> {{
+    return (2.0 * pyr_filt[e]) * v;
+}}
+
+// Outside every band's support the sum is exactly zero and the accumulator is left alone.
+fn hook_store_sum(q: u32, i: u32, s: vec2<f32>) {{
+    if (any(s != vec2<f32>(0.0, 0.0))) {{
+        let f = {pos};
+        pyr_acc[f] = pyr_acc[f] + s;
+    }}
+}}
+"
+        ));
+        vec![
+            BindingDecl::new("pyr_filt", "array<f32>", Access::Read),
+            BindingDecl::new("pyr_bp", "BandParams", Access::Uniform),
+            BindingDecl::new("pyr_acc", "array<vec2<f32>>", Access::ReadWrite),
+        ]
+    };
+    HookCode {
+        label: format!("accumulate-{last:?}").to_lowercase(),
+        functions,
+        bindings,
+    }
+}
+
+/// One band group's buffers on the GPU.
+struct Group {
+    shape: LevelShape,
+    filt: GpuBuffer,
+    params: GpuBuffer,
+    support: BandSupport,
+    /// Band coefficients of the last plain build.
+    coef: GpuBuffer,
+    /// The build's row transforms' output (dead rows stay zero).
+    rows: GpuBuffer,
+    /// The collapse's working buffer (processed bands).
+    work: GpuBuffer,
+    build_rows: BoundFft,
+    build_columns: BoundFft,
+}
+
+/// One element-wise frame kernel and its binding.
+struct FrameStep {
+    kernel: std::sync::Arc<crate::gpu::Kernel>,
+    bind: Bindings,
+    groups: [u32; 3],
+    traffic: Traffic,
+}
+
+/// The pyramid of one frame size on the GPU.
+pub struct GpuPyramid {
+    height: usize,
+    width: usize,
+    plan: PadPlan,
+    groups: Vec<Group>,
+    frame_in: GpuBuffer,
+    frame_out: GpuBuffer,
+    spectrum: GpuBuffer,
+    acc: GpuBuffer,
+    load: FrameStep,
+    residual: FrameStep,
+    clear: FrameStep,
+    store: FrameStep,
+    forward: BoundFft,
+    inverse: BoundFft,
+    _keep: Vec<GpuBuffer>,
+}
+
+impl std::fmt::Debug for GpuPyramid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("GpuPyramid")
+            .field("height", &self.height)
+            .field("width", &self.width)
+            .field("groups", &self.groups.len())
+            .finish()
+    }
+}
+
+/// Bytes the frame-level steps move for a `grid` of padded elements and `inner` frame pixels:
+/// load, residual (or clear), store.
+pub fn frame_traffic(grid: usize, inner: usize, with_residual: bool) -> [Traffic; 3] {
+    let (g, i) = (grid as u64, inner as u64);
+    [
+        Traffic {
+            read: 4 * i,
+            written: 8 * g,
+        },
+        if with_residual {
+            Traffic {
+                read: 12 * g,
+                written: 8 * g,
+            }
+        } else {
+            Traffic {
+                read: 0,
+                written: 8 * g,
+            }
+        },
+        Traffic {
+            read: 8 * i,
+            written: 4 * i,
+        },
+    ]
+}
+
+/// The kernel of a frame-level step: `load`, `residual`, `clear` or `store`.
+pub fn frame_kernel_source(step: &str) -> KernelSource {
+    let (bindings, stmt): (Vec<BindingDecl>, &str) = match step {
+        "load" => (
+            vec![
+                BindingDecl::new("pyr_frame", "array<f32>", Access::Read),
+                BindingDecl::new("pyr_spectrum", "array<vec2<f32>>", Access::ReadWrite),
+                BindingDecl::new("pyr_fp", "FrameParams", Access::Uniform),
+            ],
+            "let s = frame_source(pyr_fp, i);\n    var v = 0.0;\n    if (s >= 0) {\n        v = pyr_frame[u32(s)];\n    }\n    pyr_spectrum[i] = vec2<f32>(v, 0.0);",
+        ),
+        "residual" => (
+            vec![
+                BindingDecl::new("pyr_spectrum", "array<vec2<f32>>", Access::Read),
+                BindingDecl::new("pyr_resid", "array<f32>", Access::Read),
+                BindingDecl::new("pyr_acc", "array<vec2<f32>>", Access::ReadWrite),
+                BindingDecl::new("pyr_fp", "FrameParams", Access::Uniform),
+            ],
+            "pyr_acc[i] = pyr_spectrum[i] * pyr_resid[i];",
+        ),
+        "clear" => (
+            vec![
+                BindingDecl::new("pyr_acc", "array<vec2<f32>>", Access::ReadWrite),
+                BindingDecl::new("pyr_fp", "FrameParams", Access::Uniform),
+            ],
+            "pyr_acc[i] = vec2<f32>(0.0, 0.0);",
+        ),
+        _ => (
+            vec![
+                BindingDecl::new("pyr_acc", "array<vec2<f32>>", Access::Read),
+                BindingDecl::new("pyr_frame_out", "array<f32>", Access::ReadWrite),
+                BindingDecl::new("pyr_fp", "FrameParams", Access::Uniform),
+            ],
+            "pyr_frame_out[i] = pyr_acc[frame_position(pyr_fp, i)].x;",
+        ),
+    };
+    let body = format!(
+        "{}\n{}\n@compute @workgroup_size({WG_X})\nfn main(@builtin(global_invocation_id) gid: vec3<u32>) {{\n    let i = gid.x + gid.y * (pyr_fp.grid_x * {WG_X}u);\n    if (i >= pyr_fp.n) {{\n        return;\n    }}\n    {stmt}\n}}\n",
+        shaders::COMPLEX,
+        shaders::FRAME
+    );
+    KernelSource {
+        label: format!("frame {step}"),
+        body,
+        bindings,
+    }
+}
+
+fn frame_kernel(gpu: &Gpu, step: &str) -> Result<std::sync::Arc<crate::gpu::Kernel>> {
+    gpu.kernel_from(&frame_kernel_source(step))
+}
+
+/// The standalone accumulate kernel ([`GpuPyramid::accumulate_step`]).
+pub fn accumulate_kernel_source() -> KernelSource {
+    KernelSource {
+        label: "band accumulate".into(),
+        body: format!(
+            "{}\n{}\n{}",
+            shaders::COMPLEX,
+            shaders::BAND_INDEX,
+            shaders::BAND_ACCUMULATE
+        ),
+        bindings: vec![
+            BindingDecl::new("pyr_acc", "array<vec2<f32>>", Access::ReadWrite),
+            BindingDecl::new("pyr_filt", "array<f32>", Access::Read),
+            BindingDecl::new("pyr_bands", "array<vec2<f32>>", Access::Read),
+            BindingDecl::new("pyr_bp", "BandParams", Access::Uniform),
+        ],
+    }
+}
+
 impl GpuPyramid {
-    /// Upload the bank's filters and make every buffer, kernel and binding for this frame size.
-    /// `plan` places the frame in the bank's (padded) grid: `frame_in` and `frame_out` are
-    /// frame-sized, the spectra grid-sized (`None` = no padding).
+    /// Upload the bank's filters and make every buffer, kernel and binding for this frame size,
+    /// one group per level and crop size. `plan` places the frame in the bank's (padded) grid:
+    /// `frame_in` and `frame_out` are frame-sized, the spectra grid-sized (`None` = no
+    /// padding).
     pub fn new(
         gpu: &Gpu,
         fft: &FftEngine,
         bank: &FilterBank,
         keep_highpass: bool,
         plan: Option<&PadPlan>,
+    ) -> Result<GpuPyramid> {
+        Self::with_groups(gpu, fft, bank, keep_highpass, plan, level_shapes(bank))
+    }
+
+    /// [`GpuPyramid::new`] with the caller's band groups (slices of [`level_shapes`]).
+    pub fn with_groups(
+        gpu: &Gpu,
+        fft: &FftEngine,
+        bank: &FilterBank,
+        keep_highpass: bool,
+        plan: Option<&PadPlan>,
+        shapes: Vec<LevelShape>,
     ) -> Result<GpuPyramid> {
         let (h, w) = (bank.height, bank.width);
         let plan = plan
@@ -261,202 +710,138 @@ impl GpuPyramid {
             }
         }
         let resid = gpu.buffer_from("residual gain", &ifftshift_crop(&resid_c, h, w))?;
-
-        let frame_acc = [
-            Access::ReadWrite,
-            Access::Read,
-            Access::ReadWrite,
-            Access::ReadWrite,
-            Access::Uniform,
-        ];
-        let fk = |mode: u32, label: &str| {
-            element_kernel(
-                gpu,
-                label,
-                &[Const::U32("MODE", mode), Const::U32("WG_X", WG_X)],
-                shaders::FRAME,
-                &frame_acc,
-            )
-        };
-        let k_load = fk(0, "frame load")?;
-        let k_resid = fk(1, "collapse residual")?;
-        let k_store = fk(2, "frame store")?;
-        let k_clear = fk(3, "collapse clear")?;
         let (frame_groups, gx) = gpu.grid((n as u64).div_ceil(WG_X as u64))?;
         let fp = gpu.buffer_from("frame params", &[FrameParams::new(n, gx, &plan)])?;
         let (store_groups, gx_s) = gpu.grid((inner as u64).div_ceil(WG_X as u64))?;
         let fps = gpu.buffer_from("store params", &[FrameParams::new(inner, gx_s, &plan)])?;
-        let frame_in_bind = gpu.bind(
-            &k_load,
-            [
-                (&spectrum).into(),
-                (&resid).into(),
-                (&acc).into(),
-                (&frame_in).into(),
-                (&fp).into(),
-            ],
-        )?;
-        let frame_out_bind = gpu.bind(
-            &k_store,
-            [
-                (&spectrum).into(),
-                (&resid).into(),
-                (&acc).into(),
-                (&frame_out).into(),
-                (&fp).into(),
-            ],
-        )?;
-        let store_bind = gpu.bind(
-            &k_store,
-            [
-                (&spectrum).into(),
-                (&resid).into(),
-                (&acc).into(),
-                (&frame_out).into(),
-                (&fps).into(),
-            ],
-        )?;
-        let band_acc = [
-            Access::ReadWrite,
-            Access::Read,
-            Access::ReadWrite,
-            Access::Uniform,
-        ];
-        let bk = |mode: u32, label: &str| {
-            element_kernel(
-                gpu,
-                label,
-                &[Const::U32("MODE", mode), Const::U32("WG_X", WG_X)],
-                &format!("{}\n{}", shaders::BAND_INDEX, shaders::BAND),
-                &band_acc,
-            )
+        let [t_load, t_resid, t_store] = frame_traffic(n, inner, true);
+        let t_clear = frame_traffic(n, inner, false)[1];
+        let step = |name: &str,
+                    named: &[(&str, &GpuBuffer)],
+                    groups: [u32; 3],
+                    traffic: Traffic|
+         -> Result<FrameStep> {
+            let kernel = frame_kernel(gpu, name)?;
+            let refs: Vec<(&str, crate::gpu::Slice<'_>)> =
+                named.iter().map(|(n, b)| (*n, (*b).into())).collect();
+            let bind = gpu.bind_named(&kernel, &refs)?;
+            Ok(FrameStep {
+                kernel,
+                bind,
+                groups,
+                traffic,
+            })
         };
-        let k_band_build = bk(0, "band build")?;
-        let k_band_collapse = bk(1, "band collapse")?;
+        let load = step(
+            "load",
+            &[
+                ("pyr_frame", &frame_in),
+                ("pyr_spectrum", &spectrum),
+                ("pyr_fp", &fp),
+            ],
+            frame_groups,
+            t_load,
+        )?;
+        let residual = step(
+            "residual",
+            &[
+                ("pyr_spectrum", &spectrum),
+                ("pyr_resid", &resid),
+                ("pyr_acc", &acc),
+                ("pyr_fp", &fp),
+            ],
+            frame_groups,
+            t_resid,
+        )?;
+        let clear = step(
+            "clear",
+            &[("pyr_acc", &acc), ("pyr_fp", &fp)],
+            frame_groups,
+            t_clear,
+        )?;
+        let store = step(
+            "store",
+            &[
+                ("pyr_acc", &acc),
+                ("pyr_frame_out", &frame_out),
+                ("pyr_fp", &fps),
+            ],
+            store_groups,
+            t_store,
+        )?;
         let forward = fft.bind_2d(gpu, &spectrum, Images::one(h, w), Direction::Forward)?;
         let inverse = fft.bind_2d(gpu, &acc, Images::one(h, w), Direction::Inverse)?;
 
-        let mut levels = Vec::new();
-        for shape in level_shapes(bank) {
+        let mut groups = Vec::new();
+        for shape in shapes {
             let (hb, wb, k) = (shape.height, shape.width, shape.count());
             let area = hb * wb;
-            let mut filt = Vec::with_capacity(k * area);
-            for &b in &shape.bands {
-                filt.extend(ifftshift_crop(&bank.bands[b].filter, hb, wb));
-            }
+            let filt = group_filters(bank, &shape);
             let support = BandSupport::from_filters(&filt, k, hb, wb);
             let filt = gpu.buffer_from("band filters", &filt)?;
             let coef = gpu.buffer("band coefficients", (k * area * 8) as u64)?;
-            let out = gpu.buffer("processed bands", (k * area * 8) as u64)?;
-            let (extract_groups, gx_e) = gpu.grid(((k * area) as u64).div_ceil(WG_X as u64))?;
-            let (accumulate_groups, gx_a) = gpu.grid((area as u64).div_ceil(WG_X as u64))?;
-            let params = |gx: u32| BandParams {
-                full_h: h as u32,
-                full_w: w as u32,
-                hb: hb as u32,
-                wb: wb as u32,
-                k: k as u32,
-                grid_x: gx,
-                inv_hb: 1.0 / hb as f32,
-                ..Default::default()
-            };
-            let pe = gpu.buffer_from("band params", &[params(gx_e)])?;
-            let pa = gpu.buffer_from("band params", &[params(gx_a)])?;
-            let imgs = Images {
-                offset: 0,
-                height: hb,
-                width: wb,
-                count: k,
-            };
-            let fused_in = fft.bind_2d_band_load(
+            let rows = gpu.buffer("band rows (dead rows zero)", (k * area * 8) as u64)?;
+            let work = gpu.buffer("processed bands", (k * area * 8) as u64)?;
+            let (_, gx_a) = gpu.grid((area as u64).div_ceil(WG_X as u64))?;
+            let params = gpu.buffer_from(
+                "band params",
+                &[BandParams {
+                    full_h: h as u32,
+                    full_w: w as u32,
+                    hb: hb as u32,
+                    wb: wb as u32,
+                    k: k as u32,
+                    grid_x: gx_a,
+                    inv_hb: 1.0 / hb as f32,
+                    ..Default::default()
+                }],
+            )?;
+            let load_hook = band_load_hook_for(&filt, &params, &spectrum);
+            let rows_plan = fft.plan(gpu, build_rows_spec(&shape, &support, w))?;
+            let build_rows = fft.bind_plan(
                 gpu,
-                &coef,
-                imgs,
-                BandBuffers {
-                    full: &spectrum,
-                    filters: &filt,
-                    params: &pe,
-                    full_width: w,
-                    support: Some(&support),
+                &rows_plan,
+                &TransformIo {
+                    output: Some(&rows),
+                    load: Some(&load_hook),
+                    ..Default::default()
                 },
             )?;
-            let fused_out = fft.bind_2d_band_accumulate(
+            let cols_plan = fft.plan(gpu, build_columns_spec(&shape, StoreSpec::Data))?;
+            let build_columns = fft.bind_plan(
                 gpu,
-                &out,
-                imgs,
-                BandBuffers {
-                    full: &acc,
-                    filters: &filt,
-                    params: &pa,
-                    full_width: w,
-                    support: Some(&support),
+                &cols_plan,
+                &TransformIo {
+                    input: Some(&rows),
+                    output: Some(&coef),
+                    ..Default::default()
                 },
             )?;
-            let (band_inverse, extract) = match fused_in {
-                Some(f) => (f, None),
-                None => {
-                    let b = gpu.bind(
-                        &k_band_build,
-                        [
-                            (&spectrum).into(),
-                            (&filt).into(),
-                            (&coef).into(),
-                            (&pe).into(),
-                        ],
-                    )?;
-                    (
-                        fft.bind_2d(gpu, &coef, imgs, Direction::Inverse)?,
-                        Some((b, extract_groups)),
-                    )
-                }
-            };
-            let (band_forward, accumulate) = match fused_out {
-                Some(f) => (f, None),
-                None => {
-                    let b = gpu.bind(
-                        &k_band_collapse,
-                        [(&acc).into(), (&filt).into(), (&out).into(), (&pa).into()],
-                    )?;
-                    (
-                        fft.bind_2d(gpu, &out, imgs, Direction::Forward)?,
-                        Some((b, accumulate_groups)),
-                    )
-                }
-            };
-            levels.push(Level {
-                shape: shape.clone(),
-                coef,
-                out,
-                extract,
-                accumulate,
-                band_inverse,
-                band_forward,
+            groups.push(Group {
+                shape,
                 filt,
-                accumulate_params: pa,
+                params,
                 support,
-                _keep: vec![pe],
+                coef,
+                rows,
+                work,
+                build_rows,
+                build_columns,
             });
         }
         Ok(GpuPyramid {
             height: plan.height,
             width: plan.width,
             plan,
-            levels,
+            groups,
             frame_in,
             frame_out,
             spectrum,
             acc,
-            k_band_build,
-            k_band_collapse,
-            k_load,
-            k_resid,
-            k_store,
-            k_clear,
-            frame_in_bind,
-            frame_out_bind,
-            store_bind,
-            frame_groups,
-            store_groups,
+            load,
+            residual,
+            clear,
+            store,
             forward,
             inverse,
             _keep: vec![resid, fp, fps],
@@ -480,17 +865,27 @@ impl GpuPyramid {
 
     /// The band groups, finest level first.
     pub fn shapes(&self) -> Vec<LevelShape> {
-        self.levels.iter().map(|l| l.shape.clone()).collect()
+        self.groups.iter().map(|l| l.shape.clone()).collect()
     }
 
-    /// Band coefficients of level `l` after [`GpuPyramid::encode_build`] (K images, complex).
-    pub fn coefficients(&self, l: usize) -> &GpuBuffer {
-        &self.levels[l].coef
+    /// Where group `g`'s filters are non-zero.
+    pub fn support(&self, g: usize) -> &BandSupport {
+        &self.groups[g].support
     }
 
-    /// Processed bands of level `l` that [`GpuPyramid::encode_collapse`] reads.
-    pub fn processed(&self, l: usize) -> &GpuBuffer {
-        &self.levels[l].out
+    /// Band coefficients of group `g` after [`GpuPyramid::encode_build`] (K images, complex).
+    pub fn coefficients(&self, g: usize) -> &GpuBuffer {
+        &self.groups[g].coef
+    }
+
+    /// Group `g`'s row buffer: the build's row transforms write it (dead rows stay zero).
+    pub fn rows(&self, g: usize) -> &GpuBuffer {
+        &self.groups[g].rows
+    }
+
+    /// Group `g`'s working buffer for the collapse's transforms.
+    pub fn work(&self, g: usize) -> &GpuBuffer {
+        &self.groups[g].work
     }
 
     /// The real input frame buffer (`f32`, row-major H×W of the frame, unpadded).
@@ -504,12 +899,80 @@ impl GpuPyramid {
         &self.frame_out
     }
 
-    /// Device memory held by this pyramid, bytes (filters, bands, full-frame buffers).
+    /// The build's row transforms of group `g` (spectrum → row buffer).
+    pub fn build_rows(&self, g: usize) -> &BoundFft {
+        &self.groups[g].build_rows
+    }
+
+    /// The build's column transforms of group `g` (row buffer → coefficients).
+    pub fn build_columns(&self, g: usize) -> &BoundFft {
+        &self.groups[g].build_columns
+    }
+
+    /// The band load hook of group `g`: `spectrum · filter` at each crop element of the rows
+    /// (module docs).
+    pub fn band_load_hook(&self, g: usize) -> Hook<'_> {
+        let gr = &self.groups[g];
+        band_load_hook_for(&gr.filt, &gr.params, &self.spectrum)
+    }
+
+    /// The accumulate hook of group `g` for a collapse whose last transform runs over `last`.
+    pub fn accumulate_hook(&self, g: usize, last: Last) -> Hook<'_> {
+        let gr = &self.groups[g];
+        let pair = last == Last::Columns && pair_hooks(self.plan.padded_width);
+        Hook {
+            single: accumulate_code(last, false),
+            pair: pair.then(|| accumulate_code(last, true)),
+            buffers: vec![
+                ("pyr_filt".into(), (&gr.filt).into()),
+                ("pyr_filt2".into(), (&gr.filt).into()),
+                ("pyr_bp".into(), (&gr.params).into()),
+                ("pyr_acc".into(), (&self.acc).into()),
+                ("pyr_acc4".into(), (&self.acc).into()),
+            ],
+            traffic: ACCUMULATE_TRAFFIC,
+        }
+    }
+
+    /// The accumulate as its own dispatch over group `g`'s processed bands in
+    /// [`GpuPyramid::work`] (for transforms that cannot take the hook).
+    pub fn accumulate_step(
+        &self,
+        gpu: &Gpu,
+        g: usize,
+    ) -> Result<(
+        std::sync::Arc<crate::gpu::Kernel>,
+        Bindings,
+        [u32; 3],
+        Traffic,
+    )> {
+        let gr = &self.groups[g];
+        let kernel = gpu.kernel_from(&accumulate_kernel_source())?;
+        let bind = gpu.bind_named(
+            &kernel,
+            &[
+                ("pyr_acc", (&self.acc).into()),
+                ("pyr_filt", (&gr.filt).into()),
+                ("pyr_bands", (&gr.work).into()),
+                ("pyr_bp", (&gr.params).into()),
+            ],
+        )?;
+        let area = gr.shape.height * gr.shape.width;
+        let (groups, _) = gpu.grid((area as u64).div_ceil(WG_X as u64))?;
+        let k = gr.shape.count() as u64;
+        let traffic = Traffic {
+            read: area as u64 * (12 * k + 8),
+            written: area as u64 * 8,
+        };
+        Ok((kernel, bind, groups, traffic))
+    }
+
+    /// Device memory held by this pyramid, bytes (filters, band buffers, full-frame buffers).
     pub fn device_bytes(&self) -> u64 {
         let lv: u64 = self
-            .levels
+            .groups
             .iter()
-            .map(|l| l.coef.size() + l.out.size() + l.shape.coefficients() as u64 * 4)
+            .map(|l| l.coef.size() + l.rows.size() + l.work.size() + l.filt.size())
             .sum();
         lv + self.frame_in.size()
             + self.frame_out.size()
@@ -518,103 +981,69 @@ impl GpuPyramid {
             + (self.plan.padded_height * self.plan.padded_width * 4) as u64
     }
 
-    /// Record the build: frame_in → spectrum → every level's coefficients.
-    pub fn encode_build<'a>(&'a self, batch: &mut Batch<'a>) {
+    /// Record the frame's load and forward FFT (stage "pyramid: frame FFT").
+    pub fn encode_frame_fft<'a>(&'a self, batch: &mut Batch<'a>) {
         batch.stage("pyramid: frame FFT");
-        batch.dispatch(&self.k_load, &self.frame_in_bind, self.frame_groups);
+        let s = &self.load;
+        batch.dispatch_traffic(&s.kernel, &s.bind, s.groups, s.traffic);
         self.forward.encode(batch);
+    }
+
+    /// Record the plain build: frame_in → spectrum → every group's coefficients.
+    pub fn encode_build<'a>(&'a self, batch: &mut Batch<'a>) {
+        self.encode_frame_fft(batch);
         batch.stage("pyramid: bands");
-        for l in &self.levels {
-            if let Some((b, g)) = &l.extract {
-                batch.dispatch(&self.k_band_build, b, *g);
-            }
-            l.band_inverse.encode(batch);
+        for g in &self.groups {
+            g.build_rows.encode(batch);
+            g.build_columns.encode(batch);
         }
     }
 
-    /// Record the collapse: processed bands + residual of the current spectrum → frame_out.
-    pub fn encode_collapse<'a>(&'a self, batch: &mut Batch<'a>) {
-        self.encode_collapse_part(batch, None, true, None);
-    }
-
-    /// The collapse's forward transform of band group `l` with the amplification fused into
-    /// its first pass (reading `amp` instead of the processed bands), where the group's
-    /// collapse runs as fused global passes; `None` otherwise (amplify into
-    /// [`GpuPyramid::processed`] and collapse as usual).
-    pub fn bind_amplified_collapse(
-        &self,
-        gpu: &Gpu,
-        fft: &FftEngine,
-        l: usize,
-        amp: Amplified<'_>,
-    ) -> Result<Option<BoundFft>> {
-        let lv = &self.levels[l];
-        if lv.accumulate.is_some() {
-            return Ok(None);
-        }
-        let imgs = Images {
-            offset: 0,
-            height: lv.shape.height,
-            width: lv.shape.width,
-            count: lv.shape.count(),
-        };
-        fft.bind_2d_band_amplify_accumulate(
-            gpu,
-            &lv.out,
-            imgs,
-            amp,
-            BandBuffers {
-                full: &self.acc,
-                filters: &lv.filt,
-                params: &lv.accumulate_params,
-                full_width: self.plan.padded_width,
-                support: Some(&lv.support),
-            },
-        )
-    }
-
-    /// Record a partial collapse: only the band groups marked in `active` (all when `None`),
-    /// plus the residual when `with_residual`. Collapse is linear in the bands, so partial
-    /// collapses of disjoint group sets sum to the whole one.
-    ///
-    /// `amplified[g]`, where given, replaces group g's forward transform of the processed bands
-    /// (a transform from [`GpuPyramid::bind_amplified_collapse`]).
-    pub fn encode_collapse_part<'a>(
-        &'a self,
-        batch: &mut Batch<'a>,
-        active: Option<&[bool]>,
-        with_residual: bool,
-        amplified: Option<&'a [Option<BoundFft>]>,
-    ) {
+    /// Record the start of a collapse: the residual into the accumulator (or zeros).
+    pub fn encode_collapse_start<'a>(&'a self, batch: &mut Batch<'a>, with_residual: bool) {
         batch.stage("collapse: bands");
-        let k0 = if with_residual {
-            &self.k_resid
+        let s = if with_residual {
+            &self.residual
         } else {
-            &self.k_clear
+            &self.clear
         };
-        batch.dispatch(k0, &self.frame_out_bind, self.frame_groups);
-        for (g, l) in self.levels.iter().enumerate() {
-            if active.is_some_and(|a| !a[g]) {
-                continue;
-            }
-            match amplified.and_then(|a| a[g].as_ref()) {
-                Some(f) => f.encode(batch),
-                None => l.band_forward.encode(batch),
-            }
-            if let Some((b, g)) = &l.accumulate {
-                batch.dispatch(&self.k_band_collapse, b, *g);
-            }
-        }
+        batch.dispatch_traffic(&s.kernel, &s.bind, s.groups, s.traffic);
+    }
+
+    /// Record the end of a collapse: inverse FFT of the accumulator and the frame's store.
+    pub fn encode_collapse_finish<'a>(&'a self, batch: &mut Batch<'a>) {
         batch.stage("collapse: frame FFT");
         self.inverse.encode(batch);
-        batch.dispatch(&self.k_store, &self.store_bind, self.store_groups);
+        let s = &self.store;
+        batch.dispatch_traffic(&s.kernel, &s.bind, s.groups, s.traffic);
     }
 
-    /// Record copies of every level's coefficients into its processed-band buffer (no phase
-    /// change), so a collapse reconstructs the frame.
-    pub fn encode_passthrough<'a>(&'a self, batch: &mut Batch<'a>) {
-        for l in &self.levels {
-            batch.copy(&l.coef, 0, &l.out, 0, l.coef.size());
-        }
+    /// Bytes and dispatches of the frame FFTs (forward, inverse), as bound.
+    pub fn frame_fft_traffic(&self) -> (Traffic, usize, Traffic, usize) {
+        (
+            self.forward.traffic(),
+            self.forward.dispatches(),
+            self.inverse.traffic(),
+            self.inverse.dispatches(),
+        )
+    }
+}
+
+fn band_load_hook_for<'a>(
+    filt: &'a GpuBuffer,
+    params: &'a GpuBuffer,
+    spectrum: &'a GpuBuffer,
+) -> Hook<'a> {
+    Hook {
+        single: band_load_code(false),
+        pair: Some(band_load_code(true)),
+        buffers: vec![
+            ("pyr_filt".into(), filt.into()),
+            ("pyr_filt2".into(), filt.into()),
+            ("pyr_bp".into(), params.into()),
+            ("pyr_spectrum".into(), spectrum.into()),
+            ("pyr_spectrum4".into(), spectrum.into()),
+        ],
+        traffic: BAND_LOAD_TRAFFIC,
     }
 }

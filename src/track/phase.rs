@@ -18,7 +18,7 @@ use super::{Displacement, Roi, Tracker};
 use crate::error::{Error, Result};
 use crate::fft::FftEngine;
 use crate::frame::Frame;
-use crate::gpu::{Access, Batch, Bindings, Gpu, GpuBuffer, Kernel};
+use crate::gpu::{Access, Batch, BindingDecl, Bindings, Gpu, GpuBuffer, Kernel, KernelSource};
 use crate::pyramid::filters::FilterBank;
 use crate::pyramid::gpu::{GpuPyramid, LevelShape};
 use crate::pyramid::{Pyramid, PyramidSpec};
@@ -84,6 +84,24 @@ impl Default for PhaseOptions {
     }
 }
 
+/// The phase tracker's kernel: the five normal-equation sums per band image of a group inside
+/// the ROI (`shaders/phase_track.wgsl`).
+pub fn kernel_source() -> KernelSource {
+    KernelSource {
+        label: "phase track".into(),
+        body: shaders::compose(
+            &[Const::U32("WG", WG)],
+            &[shaders::COMPLEX, shaders::PHASE_TRACK],
+        ),
+        bindings: vec![
+            BindingDecl::new("coef", "array<vec2<f32>>", Access::Read),
+            BindingDecl::new("refc", "array<vec2<f32>>", Access::Read),
+            BindingDecl::new("sums", "array<f32>", Access::ReadWrite),
+            BindingDecl::new("tp", "TrackParams", Access::Uniform),
+        ],
+    }
+}
+
 /// The GPU pyramid and kernel a phase-based tracker measures with; one meter can serve many
 /// trackers of the same frame size (each keeps only its reference bands).
 pub struct PhaseMeter {
@@ -102,20 +120,7 @@ impl PhaseMeter {
     ) -> Result<PhaseMeter> {
         let bank = FilterBank::new(height, width, pyramid)?;
         let pyr = GpuPyramid::new(gpu, fft, &bank, false, None)?;
-        let src = shaders::compose(
-            &[Const::U32("WG", WG)],
-            &[shaders::COMPLEX, shaders::PHASE_TRACK],
-        );
-        let kernel = Arc::new(gpu.kernel(
-            "phase track",
-            &src,
-            &[
-                Access::Read,
-                Access::Read,
-                Access::ReadWrite,
-                Access::Uniform,
-            ],
-        )?);
+        let kernel = gpu.kernel_from(&kernel_source())?;
         Ok(PhaseMeter { pyr, kernel })
     }
 
@@ -205,13 +210,13 @@ impl<'g> PhaseTracker<'g> {
             };
             let params = gpu.buffer_from("phase track params", &[tp])?;
             let sums = gpu.buffer("phase track sums", (shape.count() * 5 * 4) as u64)?;
-            let bind = gpu.bind(
+            let bind = gpu.bind_named(
                 kernel,
-                [
-                    coef.into(),
-                    (&refc).into(),
-                    (&sums).into(),
-                    (&params).into(),
+                &[
+                    ("coef", coef.into()),
+                    ("refc", (&refc).into()),
+                    ("sums", (&sums).into()),
+                    ("tp", (&params).into()),
                 ],
             )?;
             groups.push(Group {
@@ -231,6 +236,48 @@ impl<'g> PhaseTracker<'g> {
             height: h,
             history: Vec::new(),
         })
+    }
+
+    /// The band groups the tracker measures with.
+    pub fn group_shapes(&self) -> Vec<LevelShape> {
+        self.groups.iter().map(|g| g.shape.clone()).collect()
+    }
+
+    /// Build `frame`'s pyramid and return, per band group, the five normal-equation sums at
+    /// estimate `d` (frame px) — `(Σ w gx², Σ w gx gy, Σ w gy², Σ w gx r, Σ w gy r)` over the
+    /// ROI — with the group's current and reference coefficients (the kernel's inputs).
+    #[allow(clippy::type_complexity)]
+    pub fn normal_equations(
+        &self,
+        frame: &Frame,
+        d: (f64, f64),
+    ) -> Result<Vec<([f64; 5], Vec<[f32; 2]>, Vec<[f32; 2]>)>> {
+        self.meter.build(self.gpu, frame);
+        self.groups
+            .iter()
+            .enumerate()
+            .map(|(k, g)| {
+                let n = g.shape.coefficients();
+                let cur = self.gpu.read(self.meter.pyr.coefficients(k), 0, n)?;
+                let re = self.gpu.read(&g._refc, 0, n)?;
+                Ok((self.sums_at(g, d)?, cur, re))
+            })
+            .collect()
+    }
+
+    /// The ROI of group `g` in band pixels: rows `r0..r1`, columns `c0..c1`, and band pixels
+    /// per frame pixel (sx, sy).
+    pub fn group_roi(&self, g: usize) -> ([usize; 4], (f64, f64)) {
+        let tp = &self.groups[g].tp;
+        (
+            [
+                tp.r0 as usize,
+                tp.r1 as usize,
+                tp.c0 as usize,
+                tp.c1 as usize,
+            ],
+            (tp.sx as f64, tp.sy as f64),
+        )
     }
 
     /// The five normal-equation sums of group `g` at estimate `d` (frame px).

@@ -1,13 +1,14 @@
-// Amplification of one band coefficient c by its band-passed phase d:
-// c * exp(i alpha d); with ATTENUATE, |c| * (r / |r|) * exp(i alpha d) (r: the reference
-// frame's coefficient; other motion removed). Needs `const ATTENUATE: bool`. AmpParams is the
-// uniform of every amplifying kernel (host struct: magnify::AmpParams).
+// Amplification of one band coefficient c by its band-passed phase d: c * exp(i alpha d); with
+// ATTENUATE, |c| * (r / |r|) * exp(i alpha d) (r: the reference frame's coefficient; motion
+// outside the band removed). Needs `const ATTENUATE: bool`.
 
+// Host struct: phase::amplify::AmpParams.
 struct AmpParams {
-    n: u32,
-    grid_x: u32,
+    // Magnification factor.
     alpha: f32,
     pad0: u32,
+    pad1: u32,
+    pad2: u32,
 }
 
 fn amplified(c: vec2<f32>, r: vec2<f32>, d: f32, alpha: f32) -> vec2<f32> {
