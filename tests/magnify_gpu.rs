@@ -1,6 +1,7 @@
 //! GPU pyramid and magnifier against the CPU f64 reference (tests/common/cpu_ref.rs), and the
 //! physics of magnification measured on GPU output.
-//! Tolerances: α = 0 round trip relative L2 ≤ 1e-5; whole method PSNR ≥ 50 dB (peak 1);
+//! Tolerances: α = 0 round trip relative L2 ≤ 1e-5; whole method PSNR ≥ 135 dB (peak 1; f32
+//! rounding gives 141-146 dB, the same as before the engine rewrite);
 //! magnified motion (1+α)·δ within 2 %.
 
 mod common;
@@ -225,7 +226,7 @@ fn whole_method_matches_cpu_reference() {
                 .map(|(a, b)| psnr(a, b))
                 .fold(f64::INFINITY, f64::min);
             eprintln!("{name} {exec:?}: worst-frame PSNR vs CPU f64 {worst:.1} dB");
-            assert!(worst >= 50.0, "{name} {exec:?}: PSNR {worst:.1} dB");
+            assert!(worst >= 135.0, "{name} {exec:?}: PSNR {worst:.1} dB");
         }
     }
 }
@@ -409,6 +410,22 @@ fn fused_and_separate_dispatches_agree() {
     cases.push(("ideal", q));
     p.alphas = vec![4.0, 12.0];
     cases.push(("butterworth two alphas", p));
+    // The ideal filter's coefficient cache against rebuilding the pyramid in its synthesis.
+    for exec in [Execution::Passes, Execution::Workgroup] {
+        let mut p = params(Pyramid::HalfOctave, fs, (4.0, 6.0), 8.0);
+        p.temporal = Temporal::Ideal;
+        let cached = engine(exec);
+        let mut rebuilt = engine(exec);
+        rebuilt.config.no_coefficient_cache = true;
+        assert!(
+            Magnifier::plan(g, &cached.fft, h, w, &p, t_len, &cached.config)
+                .unwrap()
+                .coefficient_cache
+        );
+        let a = run(&cached, &p);
+        let b = run(&rebuilt, &p);
+        assert!(a == b, "{exec:?}: the coefficient cache changes the output");
+    }
     for exec in [Execution::Passes, Execution::Workgroup] {
         for (name, p) in &cases {
             let a = run(&engine(exec), p);

@@ -197,6 +197,16 @@ struct Seam {
 
 /// Magnify (α = 3, octave, two extra octaves) `scene(dx)` translated by 0.25 px · sin at 2 Hz.
 fn seam(g: &phasemag::gpu::Gpu, mode: PadMode, scene: &dyn Fn(f64) -> Vec<f64>) -> Seam {
+    seam_with(g, mode, scene, true)
+}
+
+/// [`seam`]; `periodic`: `PadMode::None` keeps the frame as is (no padding to a 7-smooth size).
+fn seam_with(
+    g: &phasemag::gpu::Gpu,
+    mode: PadMode,
+    scene: &dyn Fn(f64) -> Vec<f64>,
+    periodic: bool,
+) -> Seam {
     let fft = FftEngine::new(g);
     let (fs, f, amp, alpha) = (32.0, 2.0, 0.25, 3.0);
     let n = 32;
@@ -206,7 +216,7 @@ fn seam(g: &phasemag::gpu::Gpu, mode: PadMode, scene: &dyn Fn(f64) -> Vec<f64>) 
     p.keep_highpass = true;
     // `PadMode::None` is the periodic frame itself (no padding to a 7-smooth size either).
     let config = phasemag::magnify::EngineConfig {
-        no_fast_padding: true,
+        no_fast_padding: periodic,
         ..Default::default()
     };
     let plan = Magnifier::plan(g, &fft, H, W, &p, n, &config).unwrap();
@@ -303,4 +313,29 @@ fn moving_texture_parallel_borders_are_clean() {
         none.0 < reflect.0 - 2.0,
         "no padding {none:?} vs reflect {reflect:?}"
     );
+}
+
+/// 97×131 has prime factors above 7 (97, 131): by default the plan pads it by reflection to
+/// 98×132 (the next 7-smooth sizes) instead of running Bluestein transforms, and crops back.
+/// The effect on the result, against the ideally translated frames of a moving texture: the
+/// interior within 0.5 dB of the periodic (unpadded) run's, the top and bottom bands no worse.
+#[test]
+fn fast_padding_changes_the_interior_little() {
+    let Some(g) = gpu() else { return };
+    let sc = Scene::new(3);
+    let scene = |dx: f64| sc.frame(dx);
+    let periodic = seam_with(g, PadMode::None, &scene, true);
+    let padded = seam_with(g, PadMode::None, &scene, false);
+    eprintln!(
+        "97×131 periodic: interior {:.2} dB, top/bottom {:.2} dB, left/right {:.2} dB; \
+         padded to 98×132: interior {:.2} dB, top/bottom {:.2} dB, left/right {:.2} dB",
+        periodic.interior,
+        periodic.top_bottom,
+        periodic.left_right,
+        padded.interior,
+        padded.top_bottom,
+        padded.left_right
+    );
+    assert!((padded.interior - periodic.interior).abs() <= 0.5);
+    assert!(padded.top_bottom >= periodic.top_bottom - 0.5);
 }

@@ -230,9 +230,19 @@ fn model_equals_encoded_frame() {
             (64, 96),
         ),
         (
-            "cpu ideal",
+            "cpu ideal (coefficient cache)",
             &cpu,
             EngineConfig::default(),
+            params(Temporal::Ideal),
+            (64, 96),
+        ),
+        (
+            "cpu ideal without the cache",
+            &cpu,
+            EngineConfig {
+                no_coefficient_cache: true,
+                ..Default::default()
+            },
             params(Temporal::Ideal),
             (64, 96),
         ),
@@ -302,4 +312,61 @@ fn model_equals_encoded_frame() {
         }
     }
     let _ = Execution::Passes;
+}
+
+/// Full HD on the test device: half-octave, K = 8 needs more than lavapipe's 128 MiB in one
+/// binding for its finest band group, so the plan slices it; two frames magnify end to end.
+/// With α = 0 the output is the frame without its high-pass residual: against the input
+/// ≥ 30 dB, and the sliced groups collapse like whole ones (the same frame as a plain
+/// reconstruction).
+#[test]
+fn full_hd_magnifies_on_the_test_device() {
+    let Some(g) = common::gpu() else { return };
+    let fft = FftEngine::new(g);
+    let (h, w) = (1080, 1920);
+    let mut p = params(BW2);
+    p.alphas = vec![0.0];
+    p.pyramid.depth = Depth::Reference;
+    let pl = Magnifier::plan(g, &fft, h, w, &p, 2, &EngineConfig::default()).unwrap();
+    let levels = pl.bank().levels;
+    assert!(
+        pl.groups.len() > levels,
+        "{} groups for {levels} levels: nothing sliced",
+        pl.groups.len()
+    );
+    assert!(pl.largest_binding() <= g.limits().max_storage_binding);
+    let mut mag = Magnifier::from_plan(g, &fft, pl, None, true).unwrap();
+    let frame = |dx: f64| -> Vec<f32> {
+        (0..h * w)
+            .map(|i| {
+                let (y, x) = ((i / w) as f64, (i % w) as f64);
+                let inside = (x - 900.0 - dx).abs() < 200.0 && (y - 540.0).abs() < 150.0;
+                let tex = 0.05 * ((x * 0.05).sin() * (y * 0.07).cos());
+                (if inside { 0.3 } else { 0.7 } + tex) as f32
+            })
+            .collect()
+    };
+    let f0 = frame(0.0);
+    mag.set_reference(g, &f0).unwrap();
+    let recon = mag.reconstruct(g, &f0).unwrap();
+    for t in 0..2 {
+        let f = frame(0.5 * t as f64);
+        let out = mag.push(g, t, &f).unwrap().remove(0);
+        let mse = out
+            .iter()
+            .zip(&f)
+            .map(|(a, b)| ((a - b) as f64).powi(2))
+            .sum::<f64>()
+            / f.len() as f64;
+        let psnr = 10.0 * (1.0 / mse).log10();
+        eprintln!("1080p frame {t}: α = 0 output vs input {psnr:.1} dB");
+        assert!(psnr >= 30.0, "frame {t}: {psnr:.1} dB");
+        if t == 0 {
+            let d = out
+                .iter()
+                .zip(&recon)
+                .fold(0.0f32, |m, (a, b)| m.max((a - b).abs()));
+            assert!(d <= 1e-4, "α = 0 vs reconstruction: {d}");
+        }
+    }
 }

@@ -68,10 +68,12 @@ fn loads(pair: bool) -> Vec<HookCode> {
 }
 
 fn stores(pair: bool) -> Vec<HookCode> {
-    vec![
-        ideal(true).accumulate_store_code(pair),
-        ideal(false).accumulate_store_code(pair),
-    ]
+    let mut v = Vec::new();
+    for keep in [false, true] {
+        v.push(ideal(true).accumulate_store_code(pair, keep));
+        v.push(ideal(false).accumulate_store_code(pair, keep));
+    }
+    v
 }
 
 fn reduces(pair: bool) -> Vec<HookCode> {

@@ -24,8 +24,46 @@ use phasemag::video::{self, FrameSource, Limits};
 #[derive(Parser, Debug)]
 #[command(name = "phasemag", version, about, long_about = None)]
 struct Cli {
+    /// Do not keep compiled GPU pipelines between runs (default: cached under
+    /// $XDG_CACHE_HOME/phasemag or ~/.cache/phasemag, where the adapter supports it).
+    #[arg(long, global = true)]
+    no_pipeline_cache: bool,
     #[command(subcommand)]
     command: Command,
+}
+
+/// Whether `open_gpu` keeps a pipeline cache (set once from the command line).
+static PIPELINE_CACHE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+
+fn cache_dir() -> Option<PathBuf> {
+    std::env::var_os("XDG_CACHE_HOME")
+        .map(PathBuf::from)
+        .filter(|p| p.is_absolute())
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))
+        .map(|d| d.join("phasemag"))
+}
+
+/// The GPU with the command line's options: a pipeline cache file named for the adapter
+/// (compiled kernels are reused by the next run; see `Gpu::save_pipeline_cache`).
+fn open_gpu(mut options: phasemag::gpu::GpuOptions) -> Result<Gpu> {
+    if *PIPELINE_CACHE.get().unwrap_or(&false) {
+        // The adapter's key names the file; a first probe finds it.
+        let probe = Gpu::with_options(options.clone())?;
+        if let (Some(key), Some(dir)) = (probe.pipeline_cache_key(), cache_dir()) {
+            options.pipeline_cache = Some(dir.join(key));
+        } else {
+            return Ok(probe);
+        }
+        drop(probe);
+    }
+    Gpu::with_options(options)
+}
+
+/// Keep the compiled pipelines for the next run (a failure only costs that run the compile).
+fn save_pipelines(gpu: &Gpu) {
+    if let Err(e) = gpu.save_pipeline_cache() {
+        eprintln!("phasemag: could not save the pipeline cache: {e}");
+    }
 }
 
 #[derive(Args, Debug, Clone)]
@@ -199,6 +237,10 @@ struct EngineArgs {
     /// reflect-pad them to the next 7-smooth size when that is cheaper, output cropped back).
     #[arg(long)]
     no_fast_padding: bool,
+    /// Rebuild the pyramid in the ideal filter's second pass instead of keeping every frame's
+    /// coefficients from the first (default: keep them where they fit --max-state-mib).
+    #[arg(long)]
+    no_coefficient_cache: bool,
 }
 
 impl EngineArgs {
@@ -226,6 +268,7 @@ impl EngineArgs {
                 DataflowArg::Separate => Dataflow::Separate,
             }),
             no_fast_padding: self.no_fast_padding,
+            no_coefficient_cache: self.no_coefficient_cache,
         }
     }
 }
@@ -1018,7 +1061,7 @@ fn sweep(a: &SweepArgs) -> Result<()> {
         mm_per_px: a.mm_per_px,
         variants: combos[1..].to_vec(),
     };
-    let gpu = Gpu::new()?;
+    let gpu = open_gpu(Default::default())?;
     eprintln!(
         "phasemag: sweep of {} α × {} enhancements × {} trackers × {} pyramids over {} frames of {}×{} on {}",
         alphas.len(),
@@ -1211,7 +1254,7 @@ fn bench(
         }
         return Ok(());
     }
-    let gpu = Gpu::with_options(phasemag::gpu::GpuOptions {
+    let gpu = open_gpu(phasemag::gpu::GpuOptions {
         time_dispatches: mode.time_dispatches,
         ..Default::default()
     })?;
@@ -1232,6 +1275,7 @@ fn bench(
     let t0 = std::time::Instant::now();
     let mut mag = Magnifier::from_plan(&gpu, &fft, plan.clone(), None, true)?;
     let setup_s = t0.elapsed().as_secs_f64();
+    save_pipelines(&gpu);
     mag.set_reference(&gpu, &distinct[0])?;
     if mag.needs_analysis() {
         for t in 0..clip {
@@ -1377,7 +1421,7 @@ fn print_json<T: serde::Serialize>(v: &T) {
 }
 
 fn info(json: bool) -> Result<()> {
-    let gpu = Gpu::new()?;
+    let gpu = open_gpu(Default::default())?;
     let s = gpu.summary();
     if json {
         print_json(s);
@@ -1401,6 +1445,7 @@ fn info(json: bool) -> Result<()> {
         );
         println!("timestamps:   {}", s.timestamps);
         println!("shader f16:   {}", s.shader_f16);
+        println!("pipeline cache: {}", s.pipeline_cache);
     }
     Ok(())
 }
@@ -1419,7 +1464,7 @@ fn magnify(
     if info.frames == 0 {
         return Err(Error::input(input, "the recording has no frames"));
     }
-    let gpu = Gpu::new()?;
+    let gpu = open_gpu(Default::default())?;
     let est = phasemag::magnify::Magnifier::memory_estimate(
         info.height,
         info.width,
@@ -1446,7 +1491,7 @@ fn magnify(
             first_index: range.start,
         },
     )?;
-    magnify_range(
+    let times = magnify_range(
         &gpu,
         &fft,
         &params,
@@ -1458,7 +1503,16 @@ fn magnify(
         |_, _, f| sink.write_frame(&f),
     )?;
     sink.finish()?;
-    eprintln!("phasemag: wrote {}", output.display());
+    save_pipelines(&gpu);
+    eprintln!(
+        "phasemag: wrote {} in {:.1} s (set-up {:.1} s; decode {:.1} s, GPU {:.1} s, encode {:.1} s, overlapping)",
+        output.display(),
+        times.total_s,
+        times.setup_s,
+        times.decode_s,
+        times.gpu_s,
+        times.encode_s
+    );
     Ok(())
 }
 
@@ -1472,7 +1526,7 @@ fn denoise_cmd(
     let method = opts.method(kind)?;
     let mut src = video::open(input, limits)?;
     let info = src.info().clone();
-    let gpu = Gpu::new()?;
+    let gpu = open_gpu(Default::default())?;
     let d = phasemag::denoise::Denoiser::new(&gpu, info.height, info.width, &method)?;
     let n = info.width * info.height;
     let inp = gpu.buffer("denoise input", (n * 4) as u64)?;
@@ -1616,7 +1670,7 @@ fn track(
             },
         )?),
         TrackMethod::Phase => {
-            gpu_holder = Gpu::new()?;
+            gpu_holder = open_gpu(Default::default())?;
             fft_holder = FftEngine::new(&gpu_holder);
             Box::new(PhaseTracker::new(
                 &gpu_holder,
@@ -1690,6 +1744,7 @@ fn main() -> ExitCode {
         std::env::set_var("LP_NUM_THREADS", (2 * cores).to_string());
     }
     let cli = Cli::parse();
+    let _ = PIPELINE_CACHE.set(!cli.no_pipeline_cache);
     let r = match cli.command {
         Command::Info { json } => info(json),
         Command::Magnify {

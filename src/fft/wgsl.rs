@@ -127,9 +127,10 @@ pub fn pass_kernel(
     let consts = format!(
         "const N: u32 = {n}u;\nconst RADIX: u32 = {radix}u;\nconst NS: u32 = {ns}u;\n\
          const DIR: f32 = {dir:?};\nconst WG_X: u32 = {WG_X}u;\nconst NB: u32 = {}u;\n\
-         const NB2: u32 = {}u;\n",
+         const NB2: u32 = {}u;\nconst SCALE: f32 = {:?};\n",
         n / radix,
-        (n / radix / 2).max(1)
+        (n / radix / 2).max(1),
+        p.scale
     );
     let mut body = String::new();
     body.push_str(&live_fn(p.live_len));
@@ -288,9 +289,9 @@ fn butterfly_fn(p: &PassPlan, twiddled: bool) -> String {
             let _ = writeln!(pre, "    var s{r} = {zero};");
             let i = format!("(o + {r}u * NS)");
             let term = if pair_cols {
-                format!("hook_term2(g, 2u * (base + {i} * fft_lay.es), 2u * q, {i}, 2u * q + 1u, {i}, {y} * fft_lay.scale)")
+                format!("hook_term2(g, 2u * (base + {i} * fft_lay.es), 2u * q, {i}, 2u * q + 1u, {i}, {y} * SCALE)")
             } else {
-                format!("hook_term(g, base + {i} * fft_lay.es, q, {i}, {y} * fft_lay.scale)")
+                format!("hook_term(g, base + {i} * fft_lay.es, q, {i}, {y} * SCALE)")
             };
             let _ = writeln!(b, "        s{r} += {term};");
             let _ = writeln!(
@@ -330,7 +331,7 @@ fn butterfly_fn(p: &PassPlan, twiddled: bool) -> String {
                     let y0 = &out[r - 1];
                     let _ = writeln!(
                         b,
-                        "    fft_dst[(base + o + {a}u) >> 1u] = vec4<f32>({y0}.xy, {y}.xy) * fft_lay.scale;\n    fft_dst[(base + o + RADIX + {a}u) >> 1u] = vec4<f32>({y0}.zw, {y}.zw) * fft_lay.scale;",
+                        "    fft_dst[(base + o + {a}u) >> 1u] = vec4<f32>({y0}.xy, {y}.xy) * SCALE;\n    fft_dst[(base + o + RADIX + {a}u) >> 1u] = vec4<f32>({y0}.zw, {y}.zw) * SCALE;",
                         a = r - 1
                     );
                 }
@@ -339,14 +340,11 @@ fn butterfly_fn(p: &PassPlan, twiddled: bool) -> String {
                 // Outputs o and o + 1 (NS even keeps k and k + 1 in one group; o even).
                 let _ = writeln!(
                     b,
-                    "    fft_dst[(base + o + {r}u * NS) >> 1u] = {y} * fft_lay.scale;"
+                    "    fft_dst[(base + o + {r}u * NS) >> 1u] = {y} * SCALE;"
                 );
             }
             (Dst::Buffer(_), false, _) => {
-                let _ = writeln!(
-                    b,
-                    "    fft_dst[base + {i} * fft_lay.es] = {y} * fft_lay.scale;"
-                );
+                let _ = writeln!(b, "    fft_dst[base + {i} * fft_lay.es] = {y} * SCALE;");
             }
             (Dst::Hook, true, _) if ns == 1 => {
                 if r % 2 == 1 {
@@ -354,26 +352,26 @@ fn butterfly_fn(p: &PassPlan, twiddled: bool) -> String {
                     let a = r - 1;
                     let _ = writeln!(
                         b,
-                        "    hook_store2(base + o + {a}u, tq, o + {a}u, tq, o + {a}u + 1u, vec4<f32>({y0}.xy, {y}.xy) * fft_lay.scale);\n    hook_store2(base + o + RADIX + {a}u, tq, o + RADIX + {a}u, tq, o + RADIX + {a}u + 1u, vec4<f32>({y0}.zw, {y}.zw) * fft_lay.scale);"
+                        "    hook_store2(base + o + {a}u, tq, o + {a}u, tq, o + {a}u + 1u, vec4<f32>({y0}.xy, {y}.xy) * SCALE);\n    hook_store2(base + o + RADIX + {a}u, tq, o + RADIX + {a}u, tq, o + RADIX + {a}u + 1u, vec4<f32>({y0}.zw, {y}.zw) * SCALE);"
                     );
                 }
             }
             (Dst::Hook, true, _) => {
                 let _ = writeln!(
                     b,
-                    "    hook_store2(base + o + {r}u * NS, tq, o + {r}u * NS, tq, o + {r}u * NS + 1u, {y} * fft_lay.scale);"
+                    "    hook_store2(base + o + {r}u * NS, tq, o + {r}u * NS, tq, o + {r}u * NS + 1u, {y} * SCALE);"
                 );
             }
             (Dst::Hook, false, true) => {
                 let _ = writeln!(
                     b,
-                    "    hook_store2(2u * (base + {i} * fft_lay.es), 2u * tq, {i}, 2u * tq + 1u, {i}, {y} * fft_lay.scale);"
+                    "    hook_store2(2u * (base + {i} * fft_lay.es), 2u * tq, {i}, 2u * tq + 1u, {i}, {y} * SCALE);"
                 );
             }
             (Dst::Hook, false, false) => {
                 let _ = writeln!(
                     b,
-                    "    hook_store(base + {i} * fft_lay.es, tq, {i}, {y} * fft_lay.scale);"
+                    "    hook_store(base + {i} * fft_lay.es, tq, {i}, {y} * SCALE);"
                 );
             }
             (Dst::Reduce, ..) => unreachable!("handled above"),
@@ -498,8 +496,8 @@ pub fn workgroup_kernel(
     let len = n * w.tpw;
     let sm = if reduce { 3 * n } else { 2 * len };
     let consts = format!(
-        "const N: u32 = {n}u;\nconst TPW: u32 = {}u;\nconst WG: u32 = {}u;\nconst LEN: u32 = {len}u;\n",
-        w.tpw, w.wg
+        "const N: u32 = {n}u;\nconst TPW: u32 = {}u;\nconst WG: u32 = {}u;\nconst LEN: u32 = {len}u;\nconst SCALE_A: f32 = {:?};\n",
+        w.tpw, w.wg, w.scale
     );
     let mut body = format!("var<workgroup> sm: array<vec2<f32>, {sm}>;\n");
     body.push_str(&live_fn(w.live_len));
@@ -549,7 +547,7 @@ pub fn workgroup_kernel(
              \x20       workgroupBarrier();\n\
              \x20       let cur = wg_run_a(lid, 0u);\n\
              \x20       for (var e = lid; e < N; e += WG) {{\n\
-             \x20           sm[2u * N + e] += hook_term(g, base + e * fft_lay.es, q, e, sm[cur + e] * fft_lay.scale);\n        }}\n\
+             \x20           sm[2u * N + e] += hook_term(g, base + e * fft_lay.es, q, e, sm[cur + e] * SCALE_A);\n        }}\n\
              \x20   }}\n\
              \x20   for (var e = lid; e < N; e += WG) {{\n        hook_store_sum(q, e, sm[2u * N + e]);\n    }}\n}}\n",
             load_expr("base + e * fft_lay.es", "tq", "e")

@@ -169,6 +169,8 @@ pub struct AdapterSummary {
     pub timestamps: bool,
     /// Whether the adapter supports `f16` in shaders.
     pub shader_f16: bool,
+    /// Whether compiled pipelines can be cached across runs.
+    pub pipeline_cache: bool,
 }
 
 /// How a kernel accesses a binding.
@@ -596,6 +598,7 @@ impl Gpu {
             max_compute_workgroups_per_dimension: limits.max_compute_workgroups_per_dimension,
             timestamps,
             shader_f16: features.contains(wgpu::Features::SHADER_F16),
+            pipeline_cache: adapter.features().contains(wgpu::Features::PIPELINE_CACHE),
         };
         let class = if info.device_type == wgpu::DeviceType::Cpu {
             AdapterClass::Cpu
@@ -703,10 +706,29 @@ impl Gpu {
         if let Some(dir) = path.parent() {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         }
-        let tmp = path.with_extension("partial");
+        let tmp = path.with_extension(format!("partial.{}", std::process::id()));
         std::fs::write(&tmp, &data).map_err(|e| Error::io(&tmp, e))?;
         std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
         Ok(())
+    }
+
+    /// A file name for this adapter's pipeline cache (adapter and driver dependent), where the
+    /// adapter supports one.
+    pub fn pipeline_cache_key(&self) -> Option<String> {
+        wgpu::util::pipeline_cache_key(&self.adapter.get_info())
+    }
+
+    /// The labels of the kernels built so far (diagnostics).
+    pub fn kernel_labels(&self) -> Vec<String> {
+        let mut v: Vec<String> = self
+            .kernels
+            .lock()
+            .expect("kernel cache")
+            .values()
+            .map(|k| k.label.clone())
+            .collect();
+        v.sort();
+        v
     }
 
     /// Kernels built so far and the wall time spent building them, s (pipeline set-up).

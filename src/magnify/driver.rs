@@ -20,6 +20,43 @@ use crate::gpu::Gpu;
 /// Depth of the reader and writer queues, frames.
 pub const QUEUE_FRAMES: usize = 4;
 
+/// Where a magnification's wall time went, seconds.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct MagnifyTimes {
+    /// Planning, pipelines, buffers and the reference frame.
+    pub setup_s: f64,
+    /// Reading and converting input frames (the reader thread, overlapping the GPU).
+    pub decode_s: f64,
+    /// Submitting frames and waiting for the GPU's results (this thread).
+    pub gpu_s: f64,
+    /// Converting and writing output frames (the writer thread, overlapping the GPU).
+    pub encode_s: f64,
+    /// Everything, start to end.
+    pub total_s: f64,
+    /// Input frames read (the ideal filter reads each twice).
+    pub frames_read: usize,
+}
+
+/// A clock shared by a thread that adds its busy time.
+#[derive(Default)]
+struct Busy(std::sync::atomic::AtomicU64);
+
+impl Busy {
+    fn time<T>(&self, f: impl FnOnce() -> T) -> T {
+        let t0 = std::time::Instant::now();
+        let r = f();
+        self.0.fetch_add(
+            t0.elapsed().as_nanos() as u64,
+            std::sync::atomic::Ordering::Relaxed,
+        );
+        r
+    }
+
+    fn secs(&self) -> f64 {
+        self.0.load(std::sync::atomic::Ordering::Relaxed) as f64 * 1e-9
+    }
+}
+
 /// The I and Q planes of a colour frame (YIQ), kept beside its luma while it is magnified.
 type Chroma = Option<(Vec<f32>, Vec<f32>)>;
 
@@ -54,6 +91,7 @@ fn with_reader<R>(
     range: std::ops::Range<usize>,
     read: &mut R,
     check: &(dyn Fn(&Frame, usize) -> Result<()> + Sync),
+    decode: &Busy,
     mut each: impl FnMut(Decoded) -> Result<()>,
 ) -> Result<()>
 where
@@ -63,10 +101,12 @@ where
         let (tx, rx) = crossbeam_channel::bounded::<Result<Decoded>>(QUEUE_FRAMES);
         let reader = s.spawn(move || {
             for t in range {
-                let r = read(t).and_then(|f| {
-                    check(&f, t)?;
-                    let (y, iq) = split_luma(f);
-                    Ok((t, y, iq))
+                let r = decode.time(|| {
+                    read(t).and_then(|f| {
+                        check(&f, t)?;
+                        let (y, iq) = split_luma(f);
+                        Ok((t, y, iq))
+                    })
                 });
                 let stop = r.is_err();
                 if tx.send(r).is_err() || stop {
@@ -114,7 +154,7 @@ pub fn magnify_clip(
     frames: usize,
     read: impl FnMut(usize) -> Result<Frame> + Send,
     write: impl FnMut(usize, usize, Frame) -> Result<()> + Send,
-) -> Result<()> {
+) -> Result<MagnifyTimes> {
     magnify_range(gpu, fft, params, denoise, frames, 0..frames, 0, read, write)
 }
 
@@ -134,7 +174,8 @@ pub fn magnify_range(
     warmup: usize,
     mut read: impl FnMut(usize) -> Result<Frame> + Send,
     mut write: impl FnMut(usize, usize, Frame) -> Result<()> + Send,
-) -> Result<()> {
+) -> Result<MagnifyTimes> {
+    let start = std::time::Instant::now();
     params.validate()?;
     if range.start >= range.end || range.end > frames {
         return Err(Error::param(
@@ -169,13 +210,31 @@ pub fn magnify_range(
         &super::EngineConfig::default(),
     )?;
     if plan.ideal_passes.len() > 1 {
-        return magnify_in_passes(
-            gpu, fft, plan, denoise, frames, range, &reference, read, write,
-        );
+        let passes = plan.ideal_passes.len();
+        magnify_in_passes(
+            gpu,
+            fft,
+            plan,
+            denoise,
+            frames,
+            range.clone(),
+            &reference,
+            read,
+            write,
+        )?;
+        return Ok(MagnifyTimes {
+            total_s: start.elapsed().as_secs_f64(),
+            frames_read: passes * (frames + range.len()) + range.len(),
+            ..Default::default()
+        });
     }
     let mut mag = Magnifier::from_plan(gpu, fft, plan, None, true)?;
     mag.set_denoise(gpu, denoise)?;
     mag.set_reference(gpu, &reference.luma())?;
+    gpu.wait()?;
+    let setup_s = start.elapsed().as_secs_f64();
+    let (decode, encode, on_gpu) = (Busy::default(), Busy::default(), Busy::default());
+    let mut frames_read = 0;
     let check = |f: &Frame, t: usize| -> Result<()> {
         if f.width != w || f.height != h || f.channels != reference.channels {
             return Err(Error::param(
@@ -190,11 +249,12 @@ pub fn magnify_range(
     };
     if mag.needs_analysis() {
         let pb = progress(frames as u64, "analysing");
-        with_reader(0..frames, &mut read, &check, |(t, y, _)| {
-            mag.analyse(gpu, t, &y)?;
+        with_reader(0..frames, &mut read, &check, &decode, |(t, y, _)| {
+            on_gpu.time(|| mag.analyse(gpu, t, &y))?;
             pb.inc(1);
             Ok(())
         })?;
+        frames_read += frames;
         pb.finish_and_clear();
     }
     let first = if mag.needs_analysis() {
@@ -209,11 +269,12 @@ pub fn magnify_range(
         let (wtx, wrx) = crossbeam_channel::bounded::<Done>(QUEUE_FRAMES);
         let pbw = pb.clone();
         let write = &mut write;
+        let encode = &encode;
         let writer = s.spawn(move || -> Result<()> {
             for (t, outs, iq) in wrx {
                 if t >= kept {
                     for (a, out) in outs.into_iter().enumerate() {
-                        write(t, a, output_frame(w, h, out, &iq))?;
+                        encode.time(|| write(t, a, output_frame(w, h, out, &iq)))?;
                     }
                 }
                 pbw.inc(1);
@@ -221,22 +282,29 @@ pub fn magnify_range(
             Ok(())
         });
         let mut waiting: std::collections::VecDeque<(usize, Chroma)> = Default::default();
+        let on_gpu = &on_gpu;
         let hand_over =
             |mag: &mut Magnifier, waiting: &mut std::collections::VecDeque<_>| -> Result<()> {
-                let outs = mag.collect(gpu)?;
+                let outs = on_gpu.time(|| mag.collect(gpu))?;
                 let (t, iq) = waiting.pop_front().expect("a frame in flight");
                 // A closed queue means the writer stopped on an error (returned below).
                 wtx.send((t, outs, iq))
                     .map_err(|_| Error::param("output", "the writer stopped"))
             };
-        let gpu_result = with_reader(first..range.end, &mut read, &check, |(t, y, iq)| {
-            if mag.in_flight() >= FRAMES_IN_FLIGHT {
-                hand_over(&mut mag, &mut waiting)?;
-            }
-            mag.submit(gpu, t, &y)?;
-            waiting.push_back((t, iq));
-            Ok(())
-        })
+        let gpu_result = with_reader(
+            first..range.end,
+            &mut read,
+            &check,
+            &decode,
+            |(t, y, iq)| {
+                if mag.in_flight() >= FRAMES_IN_FLIGHT {
+                    hand_over(&mut mag, &mut waiting)?;
+                }
+                on_gpu.time(|| mag.submit(gpu, t, &y))?;
+                waiting.push_back((t, iq));
+                Ok(())
+            },
+        )
         .and_then(|()| {
             while !waiting.is_empty() {
                 hand_over(&mut mag, &mut waiting)?;
@@ -252,7 +320,16 @@ pub fn magnify_range(
         gpu_result
     });
     pb.finish_and_clear();
-    result
+    result?;
+    frames_read += range.end - first;
+    Ok(MagnifyTimes {
+        setup_s,
+        decode_s: decode.secs(),
+        gpu_s: on_gpu.secs(),
+        encode_s: encode.secs(),
+        total_s: start.elapsed().as_secs_f64(),
+        frames_read,
+    })
 }
 
 /// The ideal filter over band-group passes (see [`super::MagnifyPlan::ideal_passes`]): each

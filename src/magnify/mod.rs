@@ -172,6 +172,10 @@ struct GroupExec {
     last: BoundFft,
     /// The accumulate as its own kernel (Bluestein lengths).
     accumulate: Option<(Arc<Kernel>, Bindings, [u32; 3], Traffic)>,
+    /// With a coefficient cache, per frame: the analysis (accumulating and keeping the
+    /// coefficients) and the collapse's first transform reading them back.
+    cached: Vec<(BoundFft, BoundFft)>,
+    _cache: Vec<GpuBuffer>,
 }
 
 /// The streaming magnifier for one frame size.
@@ -347,8 +351,10 @@ impl Magnifier {
                 continue;
             }
             let analysis = match &gp.analysis_columns {
+                // With the cache every frame has its own analysis (below).
+                Some(_) if plan.coefficient_cache => None,
                 Some(p) => {
-                    let hook = phase.accumulate_store(g)?;
+                    let hook = phase.accumulate_store(g, None)?;
                     Some(bind(
                         p,
                         TransformIo {
@@ -423,6 +429,35 @@ impl Magnifier {
                     (None, kernel, firsts)
                 }
             };
+            let mut cached = Vec::new();
+            let mut cache = Vec::new();
+            if plan.coefficient_cache {
+                let n = gp.shape.coefficients();
+                for _ in 0..plan.clip_len {
+                    cache.push(gpu.buffer("coefficient cache", (n * 8) as u64)?);
+                }
+                for slot in &cache {
+                    let keep = phase.accumulate_store(g, Some(slot))?;
+                    let analysis = bind(
+                        gp.analysis_columns.as_ref().expect("ideal"),
+                        TransformIo {
+                            input: Some(pyr.rows(g)),
+                            store: Some(&keep),
+                            ..Default::default()
+                        },
+                    )?;
+                    let hook = phase.fused_load(g, Source::Filter, &amp, 0, slot);
+                    let first = bind(
+                        gp.collapse_first.as_ref().expect("planned"),
+                        TransformIo {
+                            output: Some(pyr.work(g)),
+                            load: Some(&hook),
+                            ..Default::default()
+                        },
+                    )?;
+                    cached.push((analysis, first));
+                }
+            }
             groups.push(Some(GroupExec {
                 analysis,
                 phase_kernel,
@@ -430,6 +465,8 @@ impl Magnifier {
                 firsts,
                 last,
                 accumulate,
+                cached,
+                _cache: cache,
             }));
         }
         let (height, width) = (plan.height, plan.width);
@@ -560,26 +597,45 @@ impl Magnifier {
         self.upload(gpu, luma)?;
         self.phase.write_bin_twiddles(gpu, t, -1.0);
         let mut b = Batch::new();
-        self.encode_analysis(&mut b);
+        self.encode_analysis(&mut b, t);
         gpu.submit(&b);
         self.analysed += 1;
         Ok(())
     }
 
-    fn encode_analysis<'a>(&'a self, b: &mut Batch<'a>) {
+    /// One analysis frame of the ideal filter, timed per stage on the GPU (as
+    /// [`Gpu::submit_timed`]; for profiling).
+    pub fn time_analysis(&mut self, gpu: &Gpu, t: usize, luma: &[f32]) -> Result<Vec<StageTime>> {
+        self.upload(gpu, luma)?;
+        self.phase.write_bin_twiddles(gpu, t, -1.0);
+        let mut b = Batch::new();
+        self.encode_analysis(&mut b, t);
+        gpu.submit_timed(&b)
+    }
+
+    fn encode_analysis<'a>(&'a self, b: &mut Batch<'a>, t: usize) {
         self.pyr.encode_frame_fft(b);
         b.stage(plan::STAGE_BANDS);
         for (g, e) in self.active_groups() {
             self.pyr.build_rows(g).encode(b);
-            if let Some(a) = &e.analysis {
-                a.encode(b);
+            match e.cached.get(t) {
+                Some((a, _)) => a.encode(b),
+                None => {
+                    if let Some(a) = &e.analysis {
+                        a.encode(b);
+                    }
+                }
             }
         }
     }
 
-    /// The build and the phase stage of one frame.
+    /// The build and the phase stage of frame `t`.
     fn encode_front<'a>(&'a self, b: &mut Batch<'a>) {
         self.pyr.encode_frame_fft(b);
+        if self.plan.coefficient_cache {
+            // The synthesis collapses the coefficients the analysis kept.
+            return;
+        }
         b.stage(plan::STAGE_BANDS);
         for (g, _) in self.active_groups() {
             self.pyr.build_rows(g).encode(b);
@@ -606,12 +662,17 @@ impl Magnifier {
         }
     }
 
-    /// The collapse of α number `a`.
-    fn encode_collapse<'a>(&'a self, b: &mut Batch<'a>, a: usize) {
+    /// The collapse of α number `a` of frame `t`.
+    fn encode_collapse<'a>(&'a self, b: &mut Batch<'a>, a: usize, t: usize) {
         self.pyr.encode_collapse_start(b, self.with_residual);
         for (_, e) in self.active_groups() {
-            if let Some(f) = e.firsts.get(a) {
-                f.encode(b);
+            match e.cached.get(t) {
+                Some((_, f)) => f.encode(b),
+                None => {
+                    if let Some(f) = e.firsts.get(a) {
+                        f.encode(b);
+                    }
+                }
             }
             e.last.encode(b);
             if let Some((k, bind, groups, t)) = &e.accumulate {
@@ -627,7 +688,7 @@ impl Magnifier {
         let mut b = Batch::new();
         self.encode_front(&mut b);
         for a in 0..self.params.alphas.len() {
-            self.encode_collapse(&mut b, a);
+            self.encode_collapse(&mut b, a, 0);
         }
         b.traffic()
     }
@@ -635,7 +696,7 @@ impl Magnifier {
     /// What one analysis frame of the ideal filter records.
     pub fn encoded_analysis_traffic(&self) -> Vec<StageTraffic> {
         let mut b = Batch::new();
-        self.encode_analysis(&mut b);
+        self.encode_analysis(&mut b, 0);
         b.traffic()
     }
 
@@ -658,7 +719,7 @@ impl Magnifier {
         }
         if self.denoise.is_none() && !timed {
             self.prepare(gpu, t, luma)?;
-            self.submit_batched(gpu);
+            self.submit_batched(gpu, t);
             return Ok((self.collect(gpu)?, Vec::new()));
         }
         self.run_sync(gpu, t, luma, timed)
@@ -681,7 +742,7 @@ impl Magnifier {
             if a == 0 {
                 self.encode_front(&mut b);
             }
-            self.encode_collapse(&mut b, a);
+            self.encode_collapse(&mut b, a, t);
             if timed {
                 times.extend(gpu.submit_timed(&b)?);
             } else {
@@ -705,6 +766,12 @@ impl Magnifier {
             return Err(Error::param("reference", "set the reference frame first"));
         }
         if self.needs_analysis() {
+            if t >= self.clip_len {
+                return Err(Error::param(
+                    "frame",
+                    format!("frame {t} is outside the {}-frame clip", self.clip_len),
+                ));
+            }
             if self.analysed < self.clip_len {
                 return Err(Error::param(
                     "ideal filter",
@@ -719,14 +786,14 @@ impl Magnifier {
         self.upload(gpu, luma)
     }
 
-    fn submit_batched(&mut self, gpu: &Gpu) {
+    fn submit_batched(&mut self, gpu: &Gpu, t: usize) {
         // Every α in one submission; the results come back with a single wait.
         let slot = self.next_slot;
         self.next_slot = (slot + 1) % FRAMES_IN_FLIGHT;
         let mut b = Batch::new();
         self.encode_front(&mut b);
         for (a, dl) in self.downloads[slot].iter().enumerate() {
-            self.encode_collapse(&mut b, a);
+            self.encode_collapse(&mut b, a, t);
             b.download(self.pyr.frame_out(), dl);
         }
         let sub = gpu.submit(&b);
@@ -751,7 +818,7 @@ impl Magnifier {
             return Ok(());
         }
         self.prepare(gpu, t, luma)?;
-        self.submit_batched(gpu);
+        self.submit_batched(gpu, t);
         Ok(())
     }
 

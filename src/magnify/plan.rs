@@ -70,6 +70,8 @@ pub struct EngineConfig {
     pub dataflow: Option<Dataflow>,
     /// Never pad Bluestein lengths to 7-smooth sizes (the reference method's grid).
     pub no_fast_padding: bool,
+    /// Never keep the ideal filter's coefficients between its passes (rebuild them instead).
+    pub no_coefficient_cache: bool,
 }
 
 /// Bytes and dispatches one stage of a frame moves.
@@ -203,6 +205,9 @@ pub struct MagnifyPlan {
     pub frame_ffts: [TransformPlan; 4],
     /// The ideal filter's passes over band groups (one pass: all groups).
     pub ideal_passes: Vec<Vec<bool>>,
+    /// The ideal filter's analysis keeps every frame's coefficients on the device and its
+    /// synthesis collapses them without building the pyramid again.
+    pub coefficient_cache: bool,
     /// Device memory.
     pub memory: MemoryEstimate,
     /// One frame of the streaming pass (the ideal filter's synthesis pass), all α.
@@ -376,12 +381,33 @@ impl MagnifyPlan {
         }
         let one_alpha = params.alphas.len() == 1;
         let fusable = one_alpha && params.sigma == 0.0;
+        // The ideal filter's analysis pass can keep every frame's coefficients for the
+        // synthesis pass (which then skips the build) where they fit the state budget beside
+        // the bins: a trade of device memory (8 bytes per coefficient per frame) for the build's
+        // traffic and time.
+        let coefs: u64 = groups.iter().map(|g| g.coefficients() as u64).sum();
+        let coefficient_cache = ideal
+            && fusable
+            && !config.no_coefficient_cache
+            && config.dataflow != Some(Dataflow::Separate)
+            && coefs
+                .saturating_mul(8)
+                .saturating_mul(clip_len as u64)
+                .saturating_add(coefs * state_per)
+                <= params.state_budget_bytes;
         let want = config.dataflow.unwrap_or(match (limits.class, fusable) {
             (_, false) => Dataflow::Separate,
             (AdapterClass::Gpu, true) => Dataflow::RoundTrip,
             (AdapterClass::Cpu, true) => Dataflow::Fused,
         });
-        let want = if !fusable { Dataflow::Separate } else { want };
+        let want = if !fusable {
+            Dataflow::Separate
+        } else if coefficient_cache {
+            // The synthesis collapses cached coefficients: no build to fuse with.
+            Dataflow::Fused
+        } else {
+            want
+        };
         let w = gw;
         let mut plans = Vec::new();
         let mut any_per_section = false;
@@ -468,6 +494,7 @@ impl MagnifyPlan {
             phase,
             groups: plans,
             frame_ffts,
+            coefficient_cache: coefficient_cache && ideal_passes.len() == 1,
             ideal_passes,
             memory: MemoryEstimate::default(),
             model: TrafficModel::default(),
@@ -529,8 +556,10 @@ impl MagnifyPlan {
         }
         let on = |g: usize| active.is_none_or(|a| a[g]);
         for (g, gp) in self.groups.iter().enumerate().filter(|(g, _)| on(*g)) {
-            m.add_plan(STAGE_BANDS, &gp.build_rows, BAND_LOAD_TRAFFIC, none, none);
-            if gp.dataflow != Dataflow::RoundTrip {
+            if !self.coefficient_cache {
+                m.add_plan(STAGE_BANDS, &gp.build_rows, BAND_LOAD_TRAFFIC, none, none);
+            }
+            if gp.dataflow != Dataflow::RoundTrip && !self.coefficient_cache {
                 m.add_plan(STAGE_BANDS, &gp.build_columns, none, none, none);
             }
             let n = gp.shape.coefficients();
@@ -617,7 +646,11 @@ impl MagnifyPlan {
             if active.is_some_and(|a| !a[g]) {
                 continue;
             }
-            let (_, _, _, acc) = self.phase_hooks(g, false);
+            let (_, _, _, mut acc) = self.phase_hooks(g, false);
+            if self.coefficient_cache {
+                // The hook also writes the coefficient into the frame's cache slot.
+                acc.per_element.written += 8;
+            }
             m.add_plan(STAGE_BANDS, &gp.build_rows, BAND_LOAD_TRAFFIC, none, none);
             if let Some(a) = &gp.analysis_columns {
                 m.add_plan(STAGE_BANDS, a, none, acc, none);
@@ -669,6 +702,12 @@ impl MagnifyPlan {
             note(&g.collapse_last);
         }
         let fft_scratch = sizes.iter().map(|s| s.0).sum();
+        let cache = if self.coefficient_cache {
+            coefs * 8 * self.clip_len as u64
+        } else {
+            0
+        };
+        let temporal_state = temporal_state + cache;
         let downloads = super::FRAMES_IN_FLIGHT as u64 * params.alphas.len() as u64 * inner * 4;
         MemoryEstimate {
             pyramid: pyramid + downloads,

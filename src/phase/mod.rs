@@ -331,8 +331,9 @@ impl PhaseSpec {
         hook_code("phase-amplify", parts, glue, b)
     }
 
-    /// The code of [`PhaseStage::accumulate_store`] (ideal filter only).
-    pub fn accumulate_store_code(&self, pair: bool) -> HookCode {
+    /// The code of [`PhaseStage::accumulate_store`] (ideal filter only); with `keep` the
+    /// hook also writes each coefficient to `ph_keep` (the frame's cache slot).
+    pub fn accumulate_store_code(&self, pair: bool, keep: bool) -> HookCode {
         let (parts, mut b) = self.common(Source::Filter, pair, true);
         let glue = if pair {
             b.push(BindingDecl::new(
@@ -340,16 +341,45 @@ impl PhaseSpec {
                 "array<vec4<f32>>",
                 Access::Read,
             ));
-            "fn hook_store2(e: u32, qa: u32, ia: u32, qb: u32, ib: u32, c: vec4<f32>) {\n    let r = ph_refc2[e >> 1u];\n    ideal_accumulate2(vec2<f32>(phase_diff(c.xy, r.xy), phase_diff(c.zw, r.zw)), e);\n}\n".to_string()
+            let k = if keep {
+                b.push(BindingDecl::new(
+                    "ph_keep4",
+                    "array<vec4<f32>>",
+                    Access::ReadWrite,
+                ));
+                "    ph_keep4[e >> 1u] = c;\n"
+            } else {
+                ""
+            };
+            format!(
+                "fn hook_store2(e: u32, qa: u32, ia: u32, qb: u32, ib: u32, c: vec4<f32>) {{\n    let r = ph_refc2[e >> 1u];\n    ideal_accumulate2(vec2<f32>(phase_diff(c.xy, r.xy), phase_diff(c.zw, r.zw)), e);\n{k}}}\n"
+            )
         } else {
             b.push(BindingDecl::new(
                 "ph_refc",
                 "array<vec2<f32>>",
                 Access::Read,
             ));
-            "fn hook_store(e: u32, q: u32, i: u32, c: vec2<f32>) {\n    ideal_accumulate(phase_diff(c, ph_refc[e]), e);\n}\n".to_string()
+            let k = if keep {
+                b.push(BindingDecl::new(
+                    "ph_keep",
+                    "array<vec2<f32>>",
+                    Access::ReadWrite,
+                ));
+                "    ph_keep[e] = c;\n"
+            } else {
+                ""
+            };
+            format!(
+                "fn hook_store(e: u32, q: u32, i: u32, c: vec2<f32>) {{\n    ideal_accumulate(phase_diff(c, ph_refc[e]), e);\n{k}}}\n"
+            )
         };
-        hook_code("ideal-accumulate", parts, glue, b)
+        let label = if keep {
+            "ideal-accumulate-keep"
+        } else {
+            "ideal-accumulate"
+        };
+        hook_code(label, parts, glue, b)
     }
 
     /// The standalone kernel of `op`: store the filtered phase (Butterworth step or ideal
@@ -839,17 +869,29 @@ impl PhaseStage {
     }
 
     /// The ideal filter's analysis as a store hook of the build's last transform: the phase
-    /// difference of every coefficient it produces, accumulated into the kept bins.
-    pub fn accumulate_store(&self, g: usize) -> Result<Hook<'_>> {
+    /// difference of every coefficient it produces, accumulated into the kept bins; with
+    /// `keep`, each coefficient is also written there (the frame's slot of a coefficient cache).
+    pub fn accumulate_store<'a>(
+        &'a self,
+        g: usize,
+        keep: Option<&'a GpuBuffer>,
+    ) -> Result<Hook<'a>> {
         if !matches!(self.spec.filter, Filter::Ideal { .. }) {
             return Err(Error::gpu("only the ideal filter accumulates"));
         }
         let spec = self.spec_of(g);
+        let mut buffers = self.filter_buffers(g);
+        let mut traffic = accumulate_store_traffic(&spec);
+        if let Some(k) = keep {
+            buffers.push(("ph_keep".into(), k.into()));
+            buffers.push(("ph_keep4".into(), k.into()));
+            traffic.per_element.written += 8;
+        }
         Ok(Hook {
-            single: spec.accumulate_store_code(false),
-            pair: Some(spec.accumulate_store_code(true)),
-            buffers: self.filter_buffers(g),
-            traffic: accumulate_store_traffic(&spec),
+            single: spec.accumulate_store_code(false, keep.is_some()),
+            pair: Some(spec.accumulate_store_code(true, keep.is_some())),
+            buffers,
+            traffic,
         })
     }
 
