@@ -21,6 +21,7 @@
 //! # Ok::<(), phasemag::Error>(())
 //! ```
 
+pub mod bench;
 pub mod denoise;
 pub mod error;
 pub mod fft;
@@ -28,6 +29,7 @@ pub mod frame;
 pub mod gpu;
 pub mod magnify;
 pub mod metrics;
+pub mod observe;
 pub mod phase;
 pub mod pyramid;
 pub mod shaders;

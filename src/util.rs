@@ -107,8 +107,51 @@ pub fn shard_ranges(frames: usize, tasks: usize) -> Result<Vec<std::ops::Range<u
         .collect())
 }
 
+/// A comma-separated list of values (none when `None`), each parsed.
+pub fn parse_list<T: std::str::FromStr<Err = Error>>(list: Option<&str>) -> Result<Vec<T>> {
+    list.map(|l| l.split(',').map(|x| x.trim().parse()).collect())
+        .unwrap_or(Ok(Vec::new()))
+}
+
+/// The ranges of a job array (`shard`): `tasks` tasks (or the job array's task count, e.g.
+/// Slurm's `SLURM_ARRAY_TASK_COUNT`, which the caller reads and passes as `array_count`), and
+/// only task `task`'s (or `array_task`'s, e.g. `SLURM_ARRAY_TASK_ID`) when one is given.
+pub fn shard_task(
+    frames: usize,
+    tasks: Option<usize>,
+    task: Option<usize>,
+    array_count: Option<usize>,
+    array_task: Option<usize>,
+) -> Result<Vec<(usize, std::ops::Range<usize>)>> {
+    let tasks = tasks
+        .or(array_count)
+        .ok_or_else(|| Error::param("tasks", "give --tasks N (or run inside a Slurm job array)"))?;
+    let ranges = shard_ranges(frames, tasks)?;
+    match task.or(array_task) {
+        Some(k) => {
+            let r = ranges
+                .get(k)
+                .ok_or_else(|| Error::param("task", format!("task {k} is outside 0..{tasks}")))?;
+            Ok(vec![(k, r.clone())])
+        }
+        None => Ok(ranges.into_iter().enumerate().collect()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn shard_task_takes_the_array_values_and_the_flags_first() {
+        let all = super::shard_task(10, None, None, Some(3), None).unwrap();
+        assert_eq!(all.len(), 3);
+        assert_eq!(
+            super::shard_task(10, Some(2), None, Some(3), Some(1)).unwrap(),
+            vec![(1, 5..10)]
+        );
+        assert!(super::shard_task(10, None, None, None, None).is_err());
+        assert!(super::shard_task(10, Some(2), Some(2), None, None).is_err());
+    }
+
     #[test]
     fn shards_cover_every_frame_once() {
         let r = super::shard_ranges(10, 3).unwrap();

@@ -540,3 +540,115 @@ fn reduce_kernel(gpu: &Gpu) -> Result<Arc<Kernel>> {
 
 /// Values each workgroup of the first reduction stage sums.
 const REDUCE_CHUNK: u32 = WG * 8;
+
+impl Denoise {
+    /// Methods by name from a list ("none,wiener,tvd"), with these Wiener and TVD parameters.
+    pub fn parse_list(list: &str, wiener: WienerParams, tvd: TvdParams) -> Result<Vec<Denoise>> {
+        list.split(',')
+            .map(|d| {
+                let m = match d.trim() {
+                    "none" => Denoise::None,
+                    "wiener" => Denoise::Wiener(wiener),
+                    "tvd" => Denoise::Tvd(tvd),
+                    o => {
+                        return Err(Error::param(
+                            "denoise",
+                            format!("unknown method {o:?}: use none, wiener or tvd"),
+                        ))
+                    }
+                };
+                m.validate()?;
+                Ok(m)
+            })
+            .collect()
+    }
+}
+
+/// What [`denoise_recording`] did.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct DenoiseSummary {
+    /// Frames written.
+    pub frames: usize,
+    /// TVD: fewest and most iterations over the frames.
+    pub tvd_iterations: Option<(usize, usize)>,
+    /// The output.
+    pub output: std::path::PathBuf,
+}
+
+/// Enhance every frame of the recording at `input` with `method` and write `output` (colour
+/// frames through their luma, chroma kept: YIQ). Written under a staging name and moved into
+/// place when complete.
+pub fn denoise_recording(
+    gpu: &Gpu,
+    input: &std::path::Path,
+    output: &std::path::Path,
+    method: &Denoise,
+    limits: &crate::video::Limits,
+    observer: &dyn crate::observe::Observer,
+) -> Result<DenoiseSummary> {
+    method.validate()?;
+    let mut src = crate::video::open(input, limits)?;
+    let info = src.info().clone();
+    let d = Denoiser::new(gpu, info.height, info.width, method)?;
+    let n = info.width * info.height;
+    let inp = gpu.buffer("denoise input", (n * 4) as u64)?;
+    let out = gpu.buffer("denoise output", (n * 4) as u64)?;
+    let bound = d.bind(gpu, &inp, &out)?;
+    let mut sink = crate::video::writer::create_sink(
+        output,
+        &crate::video::writer::SinkOptions {
+            format: None,
+            fps: info.fps,
+            ..Default::default()
+        },
+    )?;
+    let pb = crate::observe::Progress::new(observer, "denoising", info.frames as u64);
+    let mut iters = Vec::new();
+    for t in 0..info.frames {
+        let f = src.read_frame(t)?;
+        let (y, iq) = if f.channels == 3 {
+            let [y, i, q] = crate::magnify::colour::rgb_to_yiq(&f.data);
+            (y, Some((i, q)))
+        } else {
+            (f.luma(), None)
+        };
+        gpu.write(&inp, 0, &y);
+        let rep = bound.run(gpu)?;
+        if let Some(i) = rep.iterations {
+            iters.push(i);
+        }
+        let y2: Vec<f32> = gpu.read(&out, 0, n)?;
+        let frame = match iq {
+            Some((i, q)) => crate::Frame {
+                width: f.width,
+                height: f.height,
+                channels: 3,
+                data: crate::magnify::colour::yiq_to_rgb(&y2, &i, &q),
+            },
+            None => crate::Frame::grey(f.width, f.height, y2),
+        };
+        sink.write_frame(&frame)?;
+        pb.inc();
+    }
+    sink.finish()?;
+    Ok(DenoiseSummary {
+        frames: info.frames,
+        tvd_iterations: (!iters.is_empty()).then(|| {
+            (
+                *iters.iter().min().unwrap_or(&0),
+                *iters.iter().max().unwrap_or(&0),
+            )
+        }),
+        output: output.to_path_buf(),
+    })
+}
+
+impl std::fmt::Display for DenoiseSummary {
+    /// What `phasemag denoise` prints.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if let Some((lo, hi)) = self.tvd_iterations {
+            writeln!(f, "TVD iterations per frame: min {lo}, max {hi}")?;
+        }
+        write!(f, "wrote {}", self.output.display())
+    }
+}

@@ -146,6 +146,7 @@ impl Strided {
 /// How a transform is run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Execution {
     /// The whole transform in workgroup memory, one dispatch (several transforms per
     /// workgroup): one global read and write per element. Best where workgroup memory is real

@@ -8,6 +8,7 @@ use crate::error::{Error, Result};
 /// Broad class of the adapter, used by planners to pick a recipe.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum AdapterClass {
     /// A CPU implementation such as lavapipe (llvmpipe).
     Cpu,
@@ -77,6 +78,14 @@ impl DeviceLimits {
             max_storage_buffers: 64,
             max_uniform_buffers: 64,
             storage_offset_alignment: 16,
+        }
+    }
+
+    /// The fixed profile of `class` ([`DeviceLimits::gpu_profile`], [`DeviceLimits::cpu_profile`]).
+    pub fn profile(class: AdapterClass) -> DeviceLimits {
+        match class {
+            AdapterClass::Gpu => DeviceLimits::gpu_profile(),
+            AdapterClass::Cpu => DeviceLimits::cpu_profile(),
         }
     }
 

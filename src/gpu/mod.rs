@@ -36,9 +36,22 @@ pub struct GpuOptions {
     /// Check every kernel's bindings by naga reflection when it is built (see
     /// [`crate::shaders::check_bindings`]); tests turn this on.
     pub validate_kernels: bool,
-    /// A file to load compiled pipelines from and [`Gpu::save_pipeline_cache`] to, where the
-    /// adapter supports pipeline caches (Vulkan).
+    /// A directory to keep compiled pipelines in (one file per adapter and driver, loaded
+    /// when the `Gpu` opens, written by [`Gpu::save_pipeline_cache`]), where the adapter
+    /// supports pipeline caches (Vulkan). See [`GpuOptions::user_cache_dir`].
     pub pipeline_cache: Option<PathBuf>,
+}
+
+impl GpuOptions {
+    /// The user's cache directory for phasemag: `$XDG_CACHE_HOME/phasemag`, else
+    /// `~/.cache/phasemag`.
+    pub fn user_cache_dir() -> Option<PathBuf> {
+        std::env::var_os("XDG_CACHE_HOME")
+            .map(PathBuf::from)
+            .filter(|p| p.is_absolute())
+            .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache")))
+            .map(|d| d.join("phasemag"))
+    }
 }
 
 /// One binding of a kernel: its WGSL name and type, and how the kernel uses it. Kernels are
@@ -171,6 +184,35 @@ pub struct AdapterSummary {
     pub shader_f16: bool,
     /// Whether compiled pipelines can be cached across runs.
     pub pipeline_cache: bool,
+}
+
+impl std::fmt::Display for AdapterSummary {
+    /// What `phasemag info` prints.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        writeln!(f, "adapter:      {}", self.adapter)?;
+        writeln!(f, "backend:      {}", self.backend)?;
+        writeln!(f, "device type:  {}", self.device_type)?;
+        writeln!(f, "driver:       {}", self.driver)?;
+        writeln!(f, "max buffer:   {} bytes", self.max_buffer_size)?;
+        writeln!(
+            f,
+            "max storage binding: {} bytes",
+            self.max_storage_buffer_binding_size
+        )?;
+        writeln!(
+            f,
+            "workgroup memory:    {} bytes",
+            self.max_compute_workgroup_storage_size
+        )?;
+        writeln!(
+            f,
+            "workgroup invocations: {}",
+            self.max_compute_invocations_per_workgroup
+        )?;
+        writeln!(f, "timestamps:   {}", self.timestamps)?;
+        writeln!(f, "shader f16:   {}", self.shader_f16)?;
+        write!(f, "pipeline cache: {}", self.pipeline_cache)
+    }
 }
 
 /// How a kernel accesses a binding.
@@ -633,6 +675,11 @@ impl Gpu {
                 period_ns: queue.get_timestamp_period() as f64,
             }
         });
+        let mut options = options;
+        options.pipeline_cache = options
+            .pipeline_cache
+            .take()
+            .and_then(|dir| wgpu::util::pipeline_cache_key(&info).map(|k| dir.join(k)));
         let pipeline_cache = match &options.pipeline_cache {
             Some(path) if features.contains(wgpu::Features::PIPELINE_CACHE) => {
                 let data = std::fs::read(path).ok();
@@ -710,12 +757,6 @@ impl Gpu {
         std::fs::write(&tmp, &data).map_err(|e| Error::io(&tmp, e))?;
         std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
         Ok(())
-    }
-
-    /// A file name for this adapter's pipeline cache (adapter and driver dependent), where the
-    /// adapter supports one.
-    pub fn pipeline_cache_key(&self) -> Option<String> {
-        wgpu::util::pipeline_cache_key(&self.adapter.get_info())
     }
 
     /// The labels of the kernels built so far (diagnostics).

@@ -1,5 +1,6 @@
 //! Driving a [`Magnifier`] over a whole clip: reference frame, the ideal filter's two passes,
-//! colour, progress.
+//! colour, progress ([`crate::observe::Observer`]). [`magnify_recording`] does everything in one
+//! call: it opens a recording, magnifies it and writes the output.
 //!
 //! The streaming pass is a pipeline of three threads joined by bounded queues
 //! ([`QUEUE_FRAMES`] deep): a reader decodes frames and converts them to luma (YIQ for colour),
@@ -8,14 +9,16 @@
 //! back to RGB and encodes. Decode, GPU work and encode overlap; memory is bounded by the queue
 //! depths, never by the clip length. The first error anywhere stops all three and is returned.
 
-use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
 
 use super::colour::{rgb_to_yiq, yiq_to_rgb};
-use super::{Magnifier, MagnifyParams, FRAMES_IN_FLIGHT};
+use super::{EngineConfig, Magnifier, MagnifyParams, FRAMES_IN_FLIGHT};
+use crate::denoise::Denoise;
 use crate::error::{Error, Result};
 use crate::fft::FftEngine;
 use crate::frame::Frame;
 use crate::gpu::Gpu;
+use crate::observe::{Observer, Progress};
 
 /// Depth of the reader and writer queues, frames.
 pub const QUEUE_FRAMES: usize = 4;
@@ -129,53 +132,186 @@ where
     })
 }
 
-/// A progress bar on stderr (hidden when stderr is not a terminal).
-pub fn progress(len: u64, what: &str) -> ProgressBar {
-    let pb = ProgressBar::new(len);
-    pb.set_style(
-        ProgressStyle::with_template(
-            "{msg:12} [{bar:40}] {pos}/{len} frames, {per_sec}, ETA {eta}",
+/// How to magnify a clip: the magnification, the enhancement, which frames, how the engine runs.
+#[derive(Clone, Debug)]
+pub struct MagnifyJob {
+    /// The magnification (α, band, frame rate, pyramid, temporal filter, …).
+    pub params: MagnifyParams,
+    /// Enhancement of every magnified frame.
+    pub denoise: Denoise,
+    /// Magnify only frames `[A, B)` (a shard); output frames keep their global numbers.
+    pub range: Option<std::ops::Range<usize>>,
+    /// Butterworth: frames before the range run through the filter first (outputs discarded)
+    /// so its state settles.
+    pub warmup: usize,
+    /// The engine's overrides (dataflow, padding, coefficient cache).
+    pub engine: EngineConfig,
+}
+
+impl MagnifyJob {
+    /// The whole clip, no enhancement, the plan's engine choices.
+    pub fn new(params: MagnifyParams) -> MagnifyJob {
+        MagnifyJob {
+            params,
+            denoise: Denoise::None,
+            range: None,
+            warmup: 0,
+            engine: EngineConfig::default(),
+        }
+    }
+}
+
+/// Magnify the recording at `input` into `output` (a directory of 16-bit PNG frames, `.mp4` or
+/// `.mkv`; written under a staging name and moved into place when complete). The frame rate
+/// is `fps` or, without it, the recording's own. Returns the plan's facts and where the time
+/// went.
+pub fn magnify_recording(
+    gpu: &Gpu,
+    input: &Path,
+    output: &Path,
+    fps: Option<f64>,
+    job: &MagnifyJob,
+    limits: &crate::video::Limits,
+    observer: &dyn Observer,
+) -> Result<MagnifyReport> {
+    let mut src = crate::video::open(input, limits)?;
+    let info = src.info().clone();
+    if info.frames == 0 {
+        return Err(Error::input(input, "the recording has no frames"));
+    }
+    let mut job = job.clone();
+    job.params.fps = fps.or(info.fps).ok_or_else(|| {
+        Error::param(
+            "fps",
+            "the input carries no frame rate; give the frame rate (--fps, frames/s)",
         )
-        .expect("progress template")
-        .progress_chars("=> "),
-    );
-    pb.set_message(what.to_string());
-    pb
+    })?;
+    job.params.validate()?;
+    let fft = FftEngine::new(gpu);
+    let plan = Magnifier::plan(
+        gpu,
+        &fft,
+        info.height,
+        info.width,
+        &job.params,
+        info.frames,
+        &job.engine,
+    )?;
+    observer.message(&format!(
+        "{}×{}, {} frames at {} fps on {}; device memory {:.0} MiB (temporal state {:.0} MiB)",
+        info.width,
+        info.height,
+        info.frames,
+        job.params.fps,
+        gpu.summary().adapter,
+        plan.memory.total as f64 / 1048576.0,
+        plan.memory.temporal_state as f64 / 1048576.0
+    ));
+    let range = job.range.clone().unwrap_or(0..info.frames);
+    let mut sink = crate::video::writer::create_sink(
+        output,
+        &crate::video::writer::SinkOptions {
+            format: None,
+            fps: Some(job.params.fps),
+            first_index: range.start,
+        },
+    )?;
+    let times = magnify_frames(
+        gpu,
+        &fft,
+        &job,
+        info.frames,
+        |t| src.read_frame(t),
+        |_, _, f| sink.write_frame(&f),
+        observer,
+    )?;
+    sink.finish()?;
+    Ok(MagnifyReport {
+        output: output.to_path_buf(),
+        width: info.width,
+        height: info.height,
+        frames: range.len(),
+        fps: job.params.fps,
+        device_bytes: plan.memory.total,
+        times,
+    })
+}
+
+/// What [`magnify_recording`] did.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct MagnifyReport {
+    /// Where the output is.
+    pub output: PathBuf,
+    /// Frame width, px.
+    pub width: usize,
+    /// Frame height, px.
+    pub height: usize,
+    /// Frames written (per α).
+    pub frames: usize,
+    /// Frame rate used, frames/s.
+    pub fps: f64,
+    /// Device memory planned, bytes.
+    pub device_bytes: u64,
+    /// Where the time went.
+    pub times: MagnifyTimes,
+}
+
+impl std::fmt::Display for MagnifyReport {
+    /// The line `phasemag magnify` ends with.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let t = &self.times;
+        write!(
+            f,
+            "wrote {} in {:.1} s (set-up {:.1} s; decode {:.1} s, GPU {:.1} s, encode {:.1} s, overlapping)",
+            self.output.display(),
+            t.total_s,
+            t.setup_s,
+            t.decode_s,
+            t.gpu_s,
+            t.encode_s
+        )
+    }
 }
 
 /// Magnify `frames` frames of `width × height` read by `read(t)`; `write(t, a, frame)` gets the
 /// frame magnified by `params.alphas[a]` (and enhanced by `denoise`), same channels and
-/// intensity scale as the input.
+/// intensity scale as the input. The whole clip, quietly (see [`magnify_frames`]).
 pub fn magnify_clip(
     gpu: &Gpu,
     fft: &FftEngine,
     params: &MagnifyParams,
-    denoise: &crate::denoise::Denoise,
+    denoise: &Denoise,
     frames: usize,
     read: impl FnMut(usize) -> Result<Frame> + Send,
     write: impl FnMut(usize, usize, Frame) -> Result<()> + Send,
 ) -> Result<MagnifyTimes> {
-    magnify_range(gpu, fft, params, denoise, frames, 0..frames, 0, read, write)
+    let job = MagnifyJob {
+        denoise: *denoise,
+        ..MagnifyJob::new(params.clone())
+    };
+    magnify_frames(gpu, fft, &job, frames, read, write, &crate::observe::Quiet)
 }
 
-/// Magnify only frames `range` of a `frames`-frame clip (a shard of a long recording);
-/// `write` gets global frame indices. Butterworth: the filter first runs over the `warmup`
-/// frames before `range.start` (outputs discarded) so its state settles, and the shards of a
-/// recording then concatenate into one run's output within the settling error. Ideal: pass 1
-/// still sees the whole clip (the filter is defined over it), so shards are exact.
-#[allow(clippy::too_many_arguments)]
-pub fn magnify_range(
+/// Magnify a `frames`-frame clip read by `read(t)` as `job` says; `write(t, a, frame)` gets
+/// frame `t` (global index) magnified by α number `a`. With `job.range` only those frames are
+/// written (a shard of a long recording). Butterworth: the filter first runs over the
+/// `job.warmup` frames before the range (outputs discarded) so its state settles, and the shards
+/// of a recording then concatenate into one run's output within the settling error. Ideal: pass
+/// 1 still sees the whole clip (the filter is defined over it), so shards are exact.
+pub fn magnify_frames(
     gpu: &Gpu,
     fft: &FftEngine,
-    params: &MagnifyParams,
-    denoise: &crate::denoise::Denoise,
+    job: &MagnifyJob,
     frames: usize,
-    range: std::ops::Range<usize>,
-    warmup: usize,
     mut read: impl FnMut(usize) -> Result<Frame> + Send,
     mut write: impl FnMut(usize, usize, Frame) -> Result<()> + Send,
+    observer: &dyn Observer,
 ) -> Result<MagnifyTimes> {
     let start = std::time::Instant::now();
+    let params = &job.params;
+    let denoise = &job.denoise;
+    let range = job.range.clone().unwrap_or(0..frames);
+    let warmup = job.warmup;
     params.validate()?;
     if range.start >= range.end || range.end > frames {
         return Err(Error::param(
@@ -200,15 +336,7 @@ pub fn magnify_range(
     }
     let reference = read(params.reference)?;
     let (w, h) = (reference.width, reference.height);
-    let plan = Magnifier::plan(
-        gpu,
-        fft,
-        h,
-        w,
-        params,
-        frames,
-        &super::EngineConfig::default(),
-    )?;
+    let plan = Magnifier::plan(gpu, fft, h, w, params, frames, &job.engine)?;
     if plan.ideal_passes.len() > 1 {
         let passes = plan.ideal_passes.len();
         magnify_in_passes(
@@ -221,6 +349,7 @@ pub fn magnify_range(
             &reference,
             read,
             write,
+            observer,
         )?;
         return Ok(MagnifyTimes {
             total_s: start.elapsed().as_secs_f64(),
@@ -248,26 +377,25 @@ pub fn magnify_range(
         Ok(())
     };
     if mag.needs_analysis() {
-        let pb = progress(frames as u64, "analysing");
+        let pb = Progress::new(observer, "analysing", frames as u64);
         with_reader(0..frames, &mut read, &check, &decode, |(t, y, _)| {
             on_gpu.time(|| mag.analyse(gpu, t, &y))?;
-            pb.inc(1);
+            pb.inc();
             Ok(())
         })?;
         frames_read += frames;
-        pb.finish_and_clear();
     }
     let first = if mag.needs_analysis() {
         range.start
     } else {
         range.start - warmup.min(range.start)
     };
-    let pb = progress((range.end - first) as u64, "magnifying");
+    let pb = Progress::new(observer, "magnifying", (range.end - first) as u64);
     let kept = range.start;
     let result = std::thread::scope(|s| -> Result<()> {
         type Done = (usize, Vec<Vec<f32>>, Chroma);
         let (wtx, wrx) = crossbeam_channel::bounded::<Done>(QUEUE_FRAMES);
-        let pbw = pb.clone();
+        let pbw = &pb;
         let write = &mut write;
         let encode = &encode;
         let writer = s.spawn(move || -> Result<()> {
@@ -277,7 +405,7 @@ pub fn magnify_range(
                         encode.time(|| write(t, a, output_frame(w, h, out, &iq)))?;
                     }
                 }
-                pbw.inc(1);
+                pbw.inc();
             }
             Ok(())
         });
@@ -319,7 +447,6 @@ pub fn magnify_range(
         write_result?;
         gpu_result
     });
-    pb.finish_and_clear();
     result?;
     frames_read += range.end - first;
     Ok(MagnifyTimes {
@@ -346,6 +473,7 @@ fn magnify_in_passes(
     reference: &Frame,
     mut read: impl FnMut(usize) -> Result<Frame>,
     mut write: impl FnMut(usize, usize, Frame) -> Result<()>,
+    observer: &dyn Observer,
 ) -> Result<()> {
     let params = &plan.params.clone();
     let passes = plan.ideal_passes.clone();
@@ -353,29 +481,33 @@ fn magnify_in_passes(
     let na = params.alphas.len();
     let n = w * h;
     let host = ((range.end - range.start) * na * n * 4) as f64 / 1048576.0;
-    eprintln!(
-        "phasemag: the ideal filter's state exceeds the {:.0} MiB budget: {} passes over band \
-         groups, {host:.0} MiB of partial frames held on the host",
+    observer.message(&format!(
+        "the ideal filter's state exceeds the {:.0} MiB budget: {} passes over band groups, \
+         {host:.0} MiB of partial frames held on the host",
         params.state_budget_bytes as f64 / 1048576.0,
         passes.len()
-    );
+    ));
     let kept = range.end - range.start;
     let mut acc = vec![vec![0.0f32; n]; kept * na];
     for (pi, active) in passes.iter().enumerate() {
         let mut mag = Magnifier::from_plan(gpu, fft, plan.clone(), Some(active.clone()), pi == 0)?;
         mag.set_reference(gpu, &reference.luma())?;
-        let pb = progress(
+        let pb = Progress::new(
+            observer,
+            format!("pass {}/{} a", pi + 1, passes.len()),
             frames as u64,
-            &format!("pass {}/{} a", pi + 1, passes.len()),
         );
         for t in 0..frames {
             mag.analyse(gpu, t, &read(t)?.luma())?;
-            pb.inc(1);
+            pb.inc();
         }
-        pb.finish_and_clear();
         // Pass b synthesises each frame from the bins of pass a alone: only the shard's frames
         // are needed, and the accumulator is indexed from the shard's first frame.
-        let pb = progress(kept as u64, &format!("pass {}/{} b", pi + 1, passes.len()));
+        let pb = Progress::new(
+            observer,
+            format!("pass {}/{} b", pi + 1, passes.len()),
+            kept as u64,
+        );
         for t in range.clone() {
             let outs = mag.push(gpu, t, &read(t)?.luma())?;
             for (a, o) in outs.into_iter().enumerate() {
@@ -383,9 +515,8 @@ fn magnify_in_passes(
                     *x += y;
                 }
             }
-            pb.inc(1);
+            pb.inc();
         }
-        pb.finish_and_clear();
     }
     let den = match denoise {
         crate::denoise::Denoise::None => None,

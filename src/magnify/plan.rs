@@ -45,6 +45,7 @@ pub const STAGE_FRAME_IFFT: &str = "collapse: frame FFT";
 /// How a band group's coefficients go from the spectrum back into it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Dataflow {
     /// Three dispatches (GPUs): the row inverse FFT loading `spectrum · filter`; one workgroup
     /// kernel that runs the column inverse FFT, the phase difference, the temporal update and

@@ -142,6 +142,72 @@ pub fn level_gabor(bank: &crate::pyramid::FilterBank, shifts: &[f64]) -> Vec<Lev
     out
 }
 
+/// The Gabor-shift L1 error (Eq. 7, Fig. 4b) of a Gaussian of width `sigma` px and centre
+/// frequency `omega0` cycles/px over `points` samples, for the shifts `"A:B:STEP"` px: written
+/// as a CSV (`shift_px,l1_error`) at `output` and a PNG plot beside it (each whole or not at
+/// all). Returns the PNG's path.
+pub fn write_gabor_error(
+    sigma: f64,
+    omega0: f64,
+    points: usize,
+    shifts: &str,
+    output: &std::path::Path,
+) -> crate::error::Result<std::path::PathBuf> {
+    use crate::error::Error;
+    if !(sigma.is_finite() && sigma > 0.0) {
+        return Err(Error::param(
+            "sigma",
+            format!("must be > 0 px, got {sigma}"),
+        ));
+    }
+    if !(omega0.is_finite() && omega0 > 0.0) {
+        return Err(Error::param(
+            "omega0",
+            format!("must be > 0 cycles/px, got {omega0}"),
+        ));
+    }
+    if points < 2 {
+        return Err(Error::param("points", "need at least 2 sample points"));
+    }
+    let parts: Vec<f64> = shifts
+        .split(':')
+        .map(|s| s.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| Error::param("shifts", format!("expected A:B:STEP, got {shifts:?}")))?;
+    if parts.len() != 3 {
+        return Err(Error::param(
+            "shifts",
+            format!("expected A:B:STEP, got {shifts:?}"),
+        ));
+    }
+    let shifts = shift_range(parts[0], parts[1], parts[2])?;
+    let pts = centred_points(points, 1.0);
+    let rows = gabor_sweep(sigma, omega0, &pts, &shifts);
+    let mut csv = String::from("shift_px,l1_error\n");
+    for (d, e) in &rows {
+        csv.push_str(&format!("{d},{e}\n"));
+    }
+    crate::util::write_atomic(output, csv.as_bytes())?;
+    let png = output.with_extension("png");
+    let tmp = png.with_extension("partial.png");
+    use crate::study::plots::{line_plot, Series, Style};
+    line_plot(
+        &tmp,
+        &format!("Gabor-shift L1 error (Eq. 7), σ = {sigma} px, ω₀ = {omega0} cycles/px"),
+        "shift δ (px)",
+        "L1 error",
+        &[Series::new(
+            "L1(δ)",
+            rows.iter().map(|r| r.0).collect(),
+            rows.iter().map(|r| r.1).collect(),
+            Style::Line,
+        )],
+    )
+    .map_err(|e| Error::io(&png, std::io::Error::other(e)))?;
+    std::fs::rename(&tmp, &png).map_err(|e| Error::io(&png, e))?;
+    Ok(png)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -393,6 +393,17 @@ pub struct MagnificationBound {
     pub alpha_max: f64,
 }
 
+impl std::fmt::Display for MagnificationBound {
+    /// What `phasemag bound` prints.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "α bound (Eq. 19): α < λ'/(2δ') = {:.4}\nα_max (Eq. 20, ε = {}): {:.4}",
+            self.alpha_bound, self.epsilon, self.alpha_max
+        )
+    }
+}
+
 /// The bound α < λ'/(2δ') (Eq. 19) and the restricted α_max = ελ'/(2δ') (Eq. 20).
 ///
 /// `wavelength_px` λ' > 0 (px), `p2p_px` δ' > 0 (px, the same unit as λ'), `epsilon` ε > 0.

@@ -48,6 +48,7 @@ pub struct PhaseParams {
 /// How the streaming filter's state is stored on the GPU (arithmetic is always f32).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Default)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum StatePrecision {
     /// 32-bit floats.
     #[default]

@@ -43,6 +43,7 @@ use std::f64::consts::PI;
 /// Which filter bank.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Pyramid {
     /// Octave bandwidth, `t = 1` octave, 4 orientations by default. Tiles exactly.
     Octave,
@@ -121,6 +122,30 @@ pub enum Depth {
 
 /// Octaves [`Depth::Auto`] adds to the reference rule.
 pub const AUTO_EXTRA_OCTAVES: usize = 2;
+
+impl std::str::FromStr for Pyramid {
+    type Err = Error;
+    /// A bank by its command-line name (`octave`, `half-octave`, …).
+    fn from_str(s: &str) -> Result<Self> {
+        [
+            Pyramid::Octave,
+            Pyramid::HalfOctave,
+            Pyramid::QuarterOctave,
+            Pyramid::SmoothHalfOctave,
+        ]
+        .into_iter()
+        .find(|p| p.name() == s.trim())
+        .ok_or_else(|| {
+            Error::param(
+                "pyramid",
+                format!(
+                    "unknown bank {s:?}: use octave, half-octave, quarter-octave or \
+                     smooth-half-octave"
+                ),
+            )
+        })
+    }
+}
 
 impl std::str::FromStr for Depth {
     type Err = Error;

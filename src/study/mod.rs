@@ -1,4 +1,8 @@
-//! The α-sweep study: run it ([`sweep`]), write its report ([`report`]) with plots ([`plots`]).
+//! The α-sweep study: set it up and run it in one call ([`setup::run_study`]), or run the sweep
+//! over a frame source ([`sweep`]) and write its report ([`report`]) with plots ([`plots`]).
 pub mod plots;
 pub mod report;
+pub mod setup;
 pub mod sweep;
+
+pub use setup::{run_study, StudyConfig, StudyInput, StudyOutcome, TruthSpec};

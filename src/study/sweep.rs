@@ -21,53 +21,16 @@ use crate::error::{Error, Result};
 use crate::fft::FftEngine;
 use crate::frame::Frame;
 use crate::gpu::{Gpu, GpuBuffer};
-use crate::magnify::driver::progress;
 use crate::magnify::{Magnifier, MagnifyParams};
 use crate::metrics;
+use crate::observe::{Observer, Progress};
 use crate::pyramid::{Pyramid, PyramidSpec};
-use crate::track::centroid::{CentroidOptions, CentroidTracker};
-use crate::track::klt::{KltOptions, KltTracker};
+use crate::track::klt::KltOptions;
 use crate::track::phase::{PhaseMeter, PhaseTracker};
 use crate::track::{Roi, Tracker};
 use crate::video::FrameSource;
 
-/// A tracker of the study.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum TrackerKind {
-    /// Binary centroid of the Otsu-thresholded ROI (Eqs. 12-13).
-    Centroid,
-    /// KLT edge features (Eqs. 14-18).
-    Klt,
-    /// Phase-based displacement from the steerable pyramid.
-    Phase,
-}
-
-impl TrackerKind {
-    /// Name in tables.
-    pub fn name(self) -> &'static str {
-        match self {
-            TrackerKind::Centroid => "centroid",
-            TrackerKind::Klt => "klt",
-            TrackerKind::Phase => "phase",
-        }
-    }
-}
-
-impl std::str::FromStr for TrackerKind {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s.trim() {
-            "centroid" => Ok(TrackerKind::Centroid),
-            "klt" => Ok(TrackerKind::Klt),
-            "phase" => Ok(TrackerKind::Phase),
-            o => Err(Error::param(
-                "trackers",
-                format!("unknown tracker {o:?}: use centroid, klt or phase"),
-            )),
-        }
-    }
-}
+pub use crate::track::TrackerKind;
 
 /// Where the true motion comes from.
 #[derive(Clone, Debug)]
@@ -266,43 +229,27 @@ pub struct Timings {
     pub total: f64,
 }
 
-fn make_tracker<'g>(
-    gpu: &'g Gpu,
-    meter: &Arc<PhaseMeter>,
-    kind: TrackerKind,
-    reference: &Frame,
-    roi: Roi,
-) -> Result<Box<dyn Tracker + 'g>> {
-    Ok(match kind {
-        TrackerKind::Centroid => Box::new(CentroidTracker::new(
-            reference,
-            CentroidOptions {
-                roi: Some(roi),
-                ..CentroidOptions::default()
-            },
-        )?),
-        // Magnified edges carry ringing that changes frame to frame, so the sweep accepts a
-        // looser forward-backward error (1 px) than the default; a feature that drifts further
-        // is still dropped.
-        TrackerKind::Klt => Box::new(KltTracker::new(
-            reference,
-            KltOptions {
-                roi: Some(roi),
-                fb_threshold_px: Some(1.0),
-                ..KltOptions::default()
-            },
-        )?),
-        TrackerKind::Phase => Box::new(PhaseTracker::with_meter(
-            gpu,
-            meter.clone(),
-            reference,
-            Some(roi),
-        )?),
-    })
+/// The study's tracker options: magnified edges carry ringing that changes frame to frame, so
+/// KLT accepts a looser forward-backward error (1 px) than its default; a feature that drifts
+/// further is still dropped.
+fn study_tracker_options(roi: Roi) -> crate::track::TrackerOptions {
+    crate::track::TrackerOptions {
+        roi: Some(roi),
+        klt: KltOptions {
+            fb_threshold_px: Some(1.0),
+            ..KltOptions::default()
+        },
+        ..Default::default()
+    }
 }
 
 /// Run the sweep over `source` (every frame, twice for the ideal filter).
-pub fn run_sweep(gpu: &Gpu, source: &mut dyn FrameSource, p: &SweepParams) -> Result<SweepResult> {
+pub fn run_sweep(
+    gpu: &Gpu,
+    source: &mut dyn FrameSource,
+    p: &SweepParams,
+    observer: &dyn Observer,
+) -> Result<SweepResult> {
     let t_all = Instant::now();
     let info = source.info().clone();
     let (w, h, frames) = (info.width, info.height, info.frames);
@@ -342,14 +289,13 @@ pub fn run_sweep(gpu: &Gpu, source: &mut dyn FrameSource, p: &SweepParams) -> Re
     let first = source.read_frame(0)?;
     let mut raw_phase = PhaseTracker::with_meter(gpu, meter.clone(), &first, Some(roi))?;
     let (mut rx, mut ry) = (Vec::new(), Vec::new());
-    let pb = progress(frames as u64, "δ' (phase)");
+    let pb = Progress::new(observer, "δ' (phase)", frames as u64);
     for t in 0..frames {
         let d = raw_phase.track(&source.read_frame(t)?)?;
         rx.push(d.dx);
         ry.push(d.dy);
-        pb.inc(1);
+        pb.inc();
     }
-    pb.finish_and_clear();
     drop(raw_phase);
     let p2p = |v: &[f64]| metrics::peak_to_peak(v).unwrap_or(0.0);
     let (truth, source_text) = match &p.truth {
@@ -395,18 +341,38 @@ pub fn run_sweep(gpu: &Gpu, source: &mut dyn FrameSource, p: &SweepParams) -> Re
         delta,
     };
     let mut timings = Timings::default();
-    let main = run_variant(gpu, &fft, &meter, source, &ctx, &mp, true, &mut timings)?;
+    let main = run_variant(
+        gpu,
+        &fft,
+        &meter,
+        source,
+        &ctx,
+        &mp,
+        true,
+        &mut timings,
+        observer,
+    )?;
     let mut fidelity = vec![main.result.clone()];
     for (vi, spec) in p.variants.iter().enumerate() {
         let mut vp = mp.clone();
         vp.pyramid = *spec;
-        eprintln!(
-            "phasemag: fidelity variant {}/{}: {}",
+        observer.message(&format!(
+            "fidelity variant {}/{}: {}",
             vi + 1,
             p.variants.len(),
             variant_label(spec)
-        );
-        let v = run_variant(gpu, &fft, &meter, source, &ctx, &vp, false, &mut timings)?;
+        ));
+        let v = run_variant(
+            gpu,
+            &fft,
+            &meter,
+            source,
+            &ctx,
+            &vp,
+            false,
+            &mut timings,
+            observer,
+        )?;
         fidelity.push(v.result);
     }
     timings.total = t_all.elapsed().as_secs_f64();
@@ -471,6 +437,7 @@ fn run_variant(
     mp: &MagnifyParams,
     visuals: bool,
     timings: &mut Timings,
+    observer: &dyn Observer,
 ) -> Result<VariantOut> {
     let t_start = Instant::now();
     let p = ctx.p;
@@ -490,12 +457,11 @@ fn run_variant(
     mag.set_reference(gpu, &source.read_frame(mp.reference)?.luma())?;
     let t0 = Instant::now();
     if mag.needs_analysis() {
-        let pb = progress(frames as u64, "analysing");
+        let pb = Progress::new(observer, "analysing", frames as u64);
         for t in 0..frames {
             mag.analyse(gpu, t, &source.read_frame(t)?.luma())?;
-            pb.inc(1);
+            pb.inc();
         }
-        pb.finish_and_clear();
     }
     timings.magnify += t0.elapsed().as_secs_f64();
     let n = w * h;
@@ -535,7 +501,7 @@ fn run_variant(
         .map(|(i, _)| i)
         .unwrap_or(0);
     let mut peak_frames = vec![Vec::new(); na];
-    let pb = progress(frames as u64, "sweeping");
+    let pb = Progress::new(observer, "sweeping", frames as u64);
     for t in 0..frames {
         let f = source.read_frame(t)?;
         let t1 = Instant::now();
@@ -567,7 +533,12 @@ fn run_variant(
                         continue;
                     }
                     if trackers[k].is_none() {
-                        match make_tracker(gpu, meter, kind, &frame, roi) {
+                        match crate::track::make_tracker(
+                            kind,
+                            &frame,
+                            &study_tracker_options(roi),
+                            Some((gpu, meter)),
+                        ) {
                             Ok(tr) => trackers[k] = Some(tr),
                             Err(e) => {
                                 failed[k] = Some(format!(
@@ -597,9 +568,8 @@ fn run_variant(
                 timings.track += t3.elapsed().as_secs_f64();
             }
         }
-        pb.inc(1);
+        pb.inc();
     }
-    pb.finish_and_clear();
     drop(trackers);
 
     // Metrics.

@@ -30,6 +30,7 @@ use serde::Serialize;
 
 /// Which intensity class is the object.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Polarity {
     /// A dark object on a bright background (Table 1's black square).
     Dark,

@@ -397,3 +397,264 @@ pub fn compare(
         },
     })
 }
+
+/// A tracker by name (the CLI's `--method`, the study's `--trackers`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+pub enum TrackerKind {
+    /// Binary centroid of the Otsu-thresholded ROI (Eqs. 12-13).
+    Centroid,
+    /// Intensity-weighted centroid of the object's support in the ROI.
+    CentroidWeighted,
+    /// KLT edge features (Eqs. 14-18).
+    Klt,
+    /// Phase-based displacement from the steerable pyramid (GPU).
+    Phase,
+}
+
+impl TrackerKind {
+    /// Name in tables and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            TrackerKind::Centroid => "centroid",
+            TrackerKind::CentroidWeighted => "centroid-weighted",
+            TrackerKind::Klt => "klt",
+            TrackerKind::Phase => "phase",
+        }
+    }
+
+    /// Whether it needs a GPU.
+    pub fn needs_gpu(self) -> bool {
+        self == TrackerKind::Phase
+    }
+}
+
+impl std::str::FromStr for TrackerKind {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim() {
+            "centroid" => Ok(TrackerKind::Centroid),
+            "centroid-weighted" => Ok(TrackerKind::CentroidWeighted),
+            "klt" => Ok(TrackerKind::Klt),
+            "phase" => Ok(TrackerKind::Phase),
+            o => Err(Error::param(
+                "trackers",
+                format!("unknown tracker {o:?}: use centroid, centroid-weighted, klt or phase"),
+            )),
+        }
+    }
+}
+
+/// Options of every tracker kind (each uses its own; the ROI is common).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TrackerOptions {
+    /// Region of interest, px (`None`: the whole frame).
+    pub roi: Option<Roi>,
+    /// Centroid options (its `roi` and `weighted` are set from the above and the kind).
+    pub centroid: centroid::CentroidOptions,
+    /// KLT options (its `roi` is set from the above).
+    pub klt: klt::KltOptions,
+}
+
+/// The one tracker factory: a tracker of `kind` on `reference`. The phase tracker measures
+/// with `meter` (a GPU pyramid shared by every phase tracker of that frame size); the others
+/// need none.
+pub fn make_tracker<'g>(
+    kind: TrackerKind,
+    reference: &Frame,
+    opts: &TrackerOptions,
+    meter: Option<(&'g crate::gpu::Gpu, &std::sync::Arc<phase::PhaseMeter>)>,
+) -> Result<Box<dyn Tracker + 'g>> {
+    Ok(match kind {
+        TrackerKind::Centroid | TrackerKind::CentroidWeighted => {
+            Box::new(centroid::CentroidTracker::new(
+                reference,
+                centroid::CentroidOptions {
+                    roi: opts.roi,
+                    weighted: kind == TrackerKind::CentroidWeighted || opts.centroid.weighted,
+                    ..opts.centroid
+                },
+            )?)
+        }
+        TrackerKind::Klt => Box::new(klt::KltTracker::new(
+            reference,
+            klt::KltOptions {
+                roi: opts.roi,
+                ..opts.klt
+            },
+        )?),
+        TrackerKind::Phase => {
+            let (gpu, meter) = meter.ok_or_else(|| {
+                Error::param("tracker", "the phase tracker needs a GPU (phase meter)")
+            })?;
+            Box::new(phase::PhaseTracker::with_meter(
+                gpu,
+                meter.clone(),
+                reference,
+                opts.roi,
+            )?)
+        }
+    })
+}
+
+/// What to track in a recording.
+#[derive(Clone, Debug)]
+pub struct TrackJob {
+    /// Tracker.
+    pub kind: TrackerKind,
+    /// Its options (and the ROI).
+    pub options: TrackerOptions,
+    /// Reference frame index.
+    pub reference_frame: usize,
+    /// Frame rate, frames/s (`None`: the recording's own).
+    pub fps: Option<f64>,
+    /// Calibration, mm per pixel (adds dx_mm, dy_mm to the CSV).
+    pub mm_per_px: Option<f64>,
+}
+
+/// What [`track_recording`] measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrackSummary {
+    /// Tracker name.
+    pub method: String,
+    /// Frames tracked.
+    pub frames: usize,
+    /// Frame rate, frames/s.
+    pub fps: f64,
+    /// ROI, px.
+    pub roi: Option<Roi>,
+    /// Reference frame.
+    pub reference_frame: usize,
+    /// Peak-to-peak along x, px.
+    pub p2p_x_px: f64,
+    /// Peak-to-peak along y, px.
+    pub p2p_y_px: f64,
+    /// In mm, with a calibration.
+    pub p2p_x_mm: Option<f64>,
+    /// In mm, with a calibration.
+    pub p2p_y_mm: Option<f64>,
+    /// Fewest features used in any frame.
+    pub features_used_min: usize,
+    /// The CSV written.
+    pub csv: std::path::PathBuf,
+}
+
+/// Track `job.kind` through the recording at `input` and write `output` (CSV of
+/// frame,time_s,dx_px,dy_px[,dx_mm,dy_mm], written whole or not at all). `gpu` is needed by
+/// the phase tracker only.
+pub fn track_recording(
+    input: &std::path::Path,
+    output: &std::path::Path,
+    job: &TrackJob,
+    limits: &crate::video::Limits,
+    gpu: Option<&crate::gpu::Gpu>,
+    observer: &dyn crate::observe::Observer,
+) -> Result<TrackSummary> {
+    let mut src = crate::video::open(input, limits)?;
+    let info = src.info().clone();
+    let reference = job.reference_frame;
+    if reference >= info.frames {
+        return Err(Error::param(
+            "reference-frame",
+            format!("{reference} is outside the {}-frame recording", info.frames),
+        ));
+    }
+    if let Some(c) = job.mm_per_px {
+        if !(c.is_finite() && c > 0.0) {
+            return Err(Error::param("mm-per-px", format!("must be > 0, got {c}")));
+        }
+    }
+    let fps = job.fps.or(info.fps).ok_or_else(|| {
+        Error::param(
+            "fps",
+            "the input carries no frame rate; give --fps (frames/s)",
+        )
+    })?;
+    if let Some(r) = job.options.roi {
+        r.validate(info.width, info.height)?;
+    }
+    let ref_frame = src.read_frame(reference)?;
+    let meter = match (job.kind.needs_gpu(), gpu) {
+        (false, _) => None,
+        (true, None) => {
+            return Err(Error::param("method", "the phase tracker needs a GPU"));
+        }
+        (true, Some(g)) => {
+            let fft = crate::fft::FftEngine::new(g);
+            Some((
+                g,
+                std::sync::Arc::new(phase::PhaseMeter::new(
+                    g,
+                    &fft,
+                    info.height,
+                    info.width,
+                    &phase::PhaseOptions::default().pyramid,
+                )?),
+            ))
+        }
+    };
+    let mut tracker = make_tracker(
+        job.kind,
+        &ref_frame,
+        &job.options,
+        meter.as_ref().map(|(g, m)| (*g, m)),
+    )?;
+    let roi = job.options.roi;
+    let mut result = TrackResult::new(tracker.name(), reference, roi);
+    let pb = crate::observe::Progress::new(observer, "tracking", info.frames as u64);
+    for t in 0..info.frames {
+        let f = src.read_frame(t)?;
+        let d = tracker.track(&f)?;
+        result.push(d, tracker.features_used());
+        pb.inc();
+    }
+    let times = crate::metrics::frame_times(info.frames, fps);
+    write_csv(output, &result, &times, job.mm_per_px)?;
+    let (px, py) = result.peak_to_peak();
+    Ok(TrackSummary {
+        method: result.method.clone(),
+        frames: info.frames,
+        fps,
+        roi,
+        reference_frame: reference,
+        p2p_x_px: px,
+        p2p_y_px: py,
+        p2p_x_mm: job.mm_per_px.map(|c| c * px),
+        p2p_y_mm: job.mm_per_px.map(|c| c * py),
+        features_used_min: result.min_features_used(),
+        csv: output.to_path_buf(),
+    })
+}
+
+impl std::fmt::Display for TrackSummary {
+    /// What `phasemag track` prints.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mm = match (self.p2p_x_mm, self.p2p_y_mm) {
+            (Some(x), Some(y)) => format!(" ({x:.4} mm, {y:.4} mm)"),
+            _ => String::new(),
+        };
+        writeln!(
+            f,
+            "{} over {} frames: peak-to-peak x {:.4} px, y {:.4} px{mm}",
+            self.method, self.frames, self.p2p_x_px, self.p2p_y_px
+        )?;
+        writeln!(
+            f,
+            "features used (min over frames): {}",
+            self.features_used_min
+        )?;
+        write!(f, "wrote {}", self.csv.display())
+    }
+}
+
+impl std::fmt::Display for Comparison {
+    /// What `phasemag compare` prints.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "axis {}: measured p2p {:.4} px, expected (1+α)δ' {:.4} px (δ' {:.4} px)\nerror {:.2} %, TRAC {:.4}, ψ {:.4} over {} samples",
+            self.axis, self.measured_p2p_px, self.expected_p2p_px, self.reference_p2p_px, self.error_pct, self.trac, self.psi, self.samples
+        )
+    }
+}

@@ -37,12 +37,11 @@ pub struct Tools {
 }
 
 impl Default for Tools {
-    /// `$PHASEMAG_FFMPEG` / `$PHASEMAG_FFPROBE` when set, else `ffmpeg` / `ffprobe` on `PATH`.
+    /// `ffmpeg` and `ffprobe` on `PATH` (give other paths explicitly).
     fn default() -> Self {
-        let var = |k: &str, d: &str| std::env::var_os(k).map_or_else(|| d.into(), PathBuf::from);
         Tools {
-            ffmpeg: var("PHASEMAG_FFMPEG", "ffmpeg"),
-            ffprobe: var("PHASEMAG_FFPROBE", "ffprobe"),
+            ffmpeg: "ffmpeg".into(),
+            ffprobe: "ffprobe".into(),
         }
     }
 }

@@ -247,6 +247,44 @@ pub fn open(path: &Path, limits: &Limits) -> Result<Box<dyn FrameSource>> {
     }
 }
 
+impl std::fmt::Display for SourceInfo {
+    /// What `phasemag probe` prints.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let opt = |v: Option<f64>| {
+            v.map(|x| format!("{x}"))
+                .unwrap_or_else(|| "unknown".into())
+        };
+        writeln!(f, "format:         {}", self.format)?;
+        writeln!(
+            f,
+            "size:           {}×{} px, {} channel(s)",
+            self.width, self.height, self.channels
+        )?;
+        writeln!(f, "frames:         {}", self.frames)?;
+        writeln!(f, "record rate:    {} fps", opt(self.record_fps))?;
+        writeln!(
+            f,
+            "effective rate: {} fps (save step {})",
+            opt(self.fps),
+            self.save_step
+        )?;
+        let side = self
+            .effective_side
+            .as_ref()
+            .map(|s| format!(" ({s})"))
+            .unwrap_or_default();
+        write!(
+            f,
+            "bits:           {} stored, {} effective{side}",
+            self.storage_bits, self.effective_bits
+        )?;
+        if let Some(c) = &self.camera {
+            write!(f, "\ncamera:         {c}")?;
+        }
+        Ok(())
+    }
+}
+
 /// Describe a recording without decoding any frame (for `phasemag probe`).
 pub fn probe(path: &Path, limits: &Limits) -> Result<SourceInfo> {
     Ok(open(path, limits)?.info().clone())

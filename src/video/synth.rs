@@ -53,12 +53,14 @@ pub const TEXTURE_TERMS: [(f64, f64, f64, f64, f64); 4] = [
 /// Direction of the motion.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
 pub enum Direction {
     /// Horizontal.
     X,
     /// Vertical.
     Y,
     /// Both axes, `dx = dy = δ(t)`.
+    #[cfg_attr(feature = "cli", value(name = "xy"))]
     XY,
 }
 
