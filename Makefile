@@ -49,10 +49,17 @@ demo-real: setup
 	$(BIN) sweep ../shared/data/data_showcase.cih -o report-real/ --roi 300,4,200,24 --axis y --band 15,21 --max-iter 30
 	@echo "phasemag: the report is in report-real/report.md"
 
+# The suite is one test binary (tests/suite); the two tests that watch this process's memory
+# run on their own afterwards, so other tests' allocations do not disturb them.
+MEMORY_TESTS := long_stream:: video_streaming::
+
 test: setup
 	$(CARGO) fmt --all -- --check
-	$(CARGO) clippy --all-targets -- -D warnings
-	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release
+	$(CARGO) clippy --release --all-targets -- -D warnings
+	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release -- $(addprefix --skip ,$(MEMORY_TESTS))
+	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release --test suite -- $(MEMORY_TESTS) --test-threads=1
+	$(CARGO) run --release --example magnify
+	$(CARGO) run --release --example track
 	$(MAKE) test-slurm
 	$(CARGO) bench --no-run
 
@@ -66,4 +73,4 @@ bench: setup
 
 # The 5,000-frame streaming memory check (2-7 minutes on lavapipe; not part of make test).
 test-long: setup
-	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release --test long_stream -- --ignored --nocapture
+	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release --test suite long_stream:: -- --ignored --nocapture

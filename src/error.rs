@@ -59,6 +59,12 @@ pub enum Error {
         /// What went wrong and how to fix it.
         reason: String,
     },
+    /// The file system holding `path` is full.
+    #[error("no space left on the device holding {}; free space there or write the output elsewhere", path.display())]
+    NoSpace {
+        /// The file being written.
+        path: PathBuf,
+    },
     /// A request the library does not support (a format variant, a feature the adapter lacks).
     #[error("unsupported: {0}")]
     Unsupported(String),
@@ -81,8 +87,13 @@ impl Error {
         }
     }
 
-    /// I/O failure on `path`.
+    /// I/O failure on `path` (a full file system becomes [`Error::NoSpace`]).
     pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {
+        if source.kind() == std::io::ErrorKind::StorageFull || source.raw_os_error() == Some(28) {
+            return Error::NoSpace {
+                path: path.as_ref().to_path_buf(),
+            };
+        }
         Error::Io {
             path: path.as_ref().to_path_buf(),
             source,

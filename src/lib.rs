@@ -5,21 +5,31 @@
 //! the host streams frames, tracks motion and computes the metrics that say how far magnified
 //! motion can be trusted.
 //!
-//! ```no_run
-//! use phasemag::fft::{Direction, FftEngine, Images};
-//! use phasemag::gpu::{Batch, Gpu};
+//! Magnify a recording in one call (here a small synthetic clip; any directory of frames,
+//! Photron `.cih/.cihx`, Phantom `.cine` or video file works the same):
 //!
-//! let gpu = Gpu::new()?;                       // best adapter, real limits
-//! let fft = FftEngine::new(&gpu);
-//! let (h, w) = (500, 1000);
-//! let data = gpu.buffer("image", (h * w * 8) as u64)?;  // complex f32
-//! let forward = fft.bind_2d(&gpu, &data, Images::one(h, w), Direction::Forward)?;
-//! let mut batch = Batch::new();
-//! forward.encode(&mut batch);
-//! gpu.submit(&batch);
-//! let spectrum: Vec<[f32; 2]> = gpu.read(&data, 0, h * w)?;
+//! ```
+//! use phasemag::magnify::driver::{magnify_recording, MagnifyJob};
+//! use phasemag::magnify::{MagnifyParams, Temporal};
+//! # let dir = tempfile::tempdir().unwrap();
+//! # let clip = dir.path().join("clip");
+//! # let small = phasemag::video::synth::SynthParams { width: 96, height: 64, box_size: 24.0, frames: 12, ..Default::default() };
+//! # phasemag::video::synth::write_synth(&clip, &small)?;
+//! # let out = dir.path().join("magnified");
+//! let gpu = phasemag::gpu::Gpu::new()?;                 // the best adapter, its real limits
+//! let mut params = MagnifyParams::new(10.0, (4.0, 6.0), 125.0); // α, band in Hz, frames/s
+//! params.temporal = Temporal::Butterworth { order: 2 };  // streaming, constant memory
+//! let job = MagnifyJob::new(params);
+//! let limits = phasemag::video::Limits::default();
+//! let quiet = phasemag::observe::Quiet;
+//! let report = magnify_recording(&gpu, &clip, &out, None, &job, &limits, &quiet)?;
+//! assert_eq!(report.frames, 12);                         // 16-bit PNG frames in `out`
 //! # Ok::<(), phasemag::Error>(())
 //! ```
+//!
+//! The pieces are there to drive frame by frame ([`magnify::Magnifier`]: push frames in, take
+//! magnified frames out), to track motion ([`track`]), to measure it against the truth
+//! ([`metrics`]), and to run the whole α-sweep study ([`study`]).
 
 pub mod bench;
 pub mod denoise;

@@ -151,7 +151,7 @@ fn twiddle<O: Ops>(o: &mut O, x: &O::V, m: usize, n: usize) -> O::V {
     if m == 0 {
         return x.clone();
     }
-    if (4 * m) % n == 0 {
+    if (4 * m).is_multiple_of(n) {
         return match 4 * m / n {
             1 => o.rot(x),
             2 => o.neg(x),
@@ -243,14 +243,14 @@ fn composite<O: Ops>(o: &mut O, x: &[O::V], a: usize, b: usize) -> Vec<O::V> {
 /// The first factor of a composite radix: 4 or 2 while even (4 first), else the smallest odd
 /// prime.
 fn split(n: usize) -> usize {
-    if n % 4 == 0 && n != 4 {
+    if n.is_multiple_of(4) && n != 4 {
         4
-    } else if n % 2 == 0 && n != 2 {
+    } else if n.is_multiple_of(2) && n != 2 {
         2
     } else {
         [3, 5, 7]
             .into_iter()
-            .find(|p| n % p == 0 && n != *p)
+            .find(|p| n.is_multiple_of(*p) && n != *p)
             .expect("radix factors into 2, 3, 5, 7")
     }
 }
@@ -262,7 +262,7 @@ pub fn supported(r: usize) -> bool {
     }
     let mut m = r;
     for p in [2, 3, 5, 7] {
-        while m % p == 0 {
+        while m.is_multiple_of(p) {
             m /= p;
         }
     }
@@ -331,8 +331,8 @@ fn fewest_passes(n: usize, max_radix: usize, even: bool) -> Option<Vec<usize>> {
             return r.clone();
         }
         let mut found: Option<Vec<usize>> = None;
-        for d in
-            (2..=max_radix.min(n)).filter(|&d| n % d == 0 && supported(d) && (!even || d % 2 == 0))
+        for d in (2..=max_radix.min(n))
+            .filter(|&d| n.is_multiple_of(d) && supported(d) && (!even || d % 2 == 0))
         {
             if let Some(mut rest) = best(n / d, max_radix, even, memo) {
                 rest.push(d);
@@ -359,7 +359,7 @@ fn fewest_passes(n: usize, max_radix: usize, even: bool) -> Option<Vec<usize>> {
 fn supported_factors(n: usize) -> bool {
     let mut m = n.max(1);
     for p in [2, 3, 5, 7] {
-        while m % p == 0 {
+        while m.is_multiple_of(p) {
             m /= p;
         }
     }

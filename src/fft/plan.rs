@@ -42,7 +42,7 @@ pub fn next_fast_len(n: usize) -> usize {
     loop {
         let mut r = m;
         for p in [2, 3, 5, 7] {
-            while r % p == 0 {
+            while r.is_multiple_of(p) {
                 r /= p;
             }
         }
@@ -59,7 +59,7 @@ pub fn factorize(n: usize) -> Option<Vec<usize>> {
     let mut r = n;
     let mut out = Vec::new();
     for p in [7, 5, 3] {
-        while r % p == 0 {
+        while r.is_multiple_of(p) {
             out.push(p);
             r /= p;
         }
@@ -242,7 +242,9 @@ pub fn host_fft(x: &mut [(f64, f64)], inverse: bool) {
     if n <= 1 {
         return;
     }
-    let p = (2..=n).find(|p| n % p == 0).expect("n > 1 has a factor");
+    let p = (2..=n)
+        .find(|p| n.is_multiple_of(*p))
+        .expect("n > 1 has a factor");
     let m = n / p;
     let sign = if inverse { 1.0 } else { -1.0 };
     // Split into p decimated subsequences, transform each.

@@ -124,7 +124,7 @@ impl Strided {
     /// elements; `None` unless neighbouring transforms are adjacent (`bs0 = 1`), in even
     /// numbers per group, and every stride and the offset are even.
     pub fn paired(&self) -> Option<Strided> {
-        let even = |v: usize| v % 2 == 0;
+        let even = |v: usize| v.is_multiple_of(2);
         (self.bs0 == 1
             && even(self.es)
             && even(self.bg)
@@ -758,7 +758,7 @@ impl TransformPlan {
             .map(|i| {
                 let from_end = npass - 1 - i;
                 match dst {
-                    Dst::Buffer(out) if from_end % 2 == 0 => Dst::Buffer(out),
+                    Dst::Buffer(out) if from_end.is_multiple_of(2) => Dst::Buffer(out),
                     Dst::Buffer(_) => Dst::Buffer(BufRef::Scratch),
                     d if from_end == 0 => d,
                     _ if from_end % 2 == 1 => Dst::Buffer(BufRef::Scratch),
@@ -772,7 +772,7 @@ impl TransformPlan {
             let last = i + 1 == npass;
             let p_src = prev;
             let p_dst = writes[i];
-            let even = |v: usize| v % 2 == 0;
+            let even = |v: usize| v.is_multiple_of(2);
             let load_pair = match p_src {
                 Src::Hook => matches!(self.spec.load, LoadSpec::Hook { pair: true }),
                 Src::Buffer(_) => true,

@@ -927,7 +927,7 @@ impl Gpu {
         if bytes.is_empty() {
             return;
         }
-        if bytes.len() % 4 == 0 {
+        if bytes.len().is_multiple_of(4) {
             self.queue.write_buffer(&buf.buffer, offset, bytes);
         } else {
             let mut padded = bytes.to_vec();

@@ -146,6 +146,11 @@ pub struct MagnifyJob {
     pub warmup: usize,
     /// The engine's overrides (dataflow, padding, coefficient cache).
     pub engine: EngineConfig,
+    /// [`magnify_recording`] into an image sequence: continue an interrupted run of the same
+    /// job from its staging folder's last complete frame (see [`crate::video::writer`]); do
+    /// nothing when the output is already complete with the same parameters; refuse another
+    /// job's output. Without a staging folder the run starts from scratch.
+    pub resume: bool,
 }
 
 impl MagnifyJob {
@@ -157,6 +162,7 @@ impl MagnifyJob {
             range: None,
             warmup: 0,
             engine: EngineConfig::default(),
+            resume: false,
         }
     }
 }
@@ -208,33 +214,117 @@ pub fn magnify_recording(
         plan.memory.temporal_state as f64 / 1048576.0
     ));
     let range = job.range.clone().unwrap_or(0..info.frames);
+    let params = job_params(input, &info, &job, &range)?;
+    let video = crate::video::writer::OutputFormat::from_path(output)?.is_video();
+    let mut resume = None;
+    if job.resume {
+        use crate::video::writer::{resume_state, ResumeState};
+        match resume_state(output, range.start, &params)? {
+            ResumeState::Complete => {
+                observer.message(&format!(
+                    "{} is already complete with these parameters; nothing to do",
+                    output.display()
+                ));
+                return Ok(MagnifyReport {
+                    output: output.to_path_buf(),
+                    width: info.width,
+                    height: info.height,
+                    frames: 0,
+                    fps: job.params.fps,
+                    device_bytes: plan.memory.total,
+                    times: MagnifyTimes::default(),
+                });
+            }
+            ResumeState::Continue { frames } => resume = Some(frames),
+            ResumeState::Fresh => resume = Some(0),
+        }
+    }
     let mut sink = crate::video::writer::create_sink(
         output,
         &crate::video::writer::SinkOptions {
             format: None,
             fps: Some(job.params.fps),
             first_index: range.start,
+            params: (!video).then(|| params.clone()),
+            resume,
         },
     )?;
-    let times = magnify_frames(
-        gpu,
-        &fft,
-        &job,
-        info.frames,
-        |t| src.read_frame(t),
-        |_, _, f| sink.write_frame(&f),
-        observer,
-    )?;
+    let done = resume.unwrap_or(0);
+    let start = range.start + done;
+    let mut times = MagnifyTimes::default();
+    if start < range.end {
+        if done > 0 {
+            // Continue where the staged frames end. Butterworth: restart its state a settling
+            // time (to 1e-6 of the impulse response's peak) before that frame, or from frame 0;
+            // the ideal filter's shards are exact.
+            let warmup = match &job.params.temporal {
+                crate::magnify::Temporal::Butterworth { order } => {
+                    let b = crate::temporal::butterworth::Butterworth::bandpass(
+                        *order,
+                        job.params.fps,
+                        job.params.band.0,
+                        job.params.band.1,
+                    )?;
+                    let settle = (b.settling_time(1e-6) * job.params.fps).ceil() as usize;
+                    start.min(settle.max(job.warmup))
+                }
+                crate::magnify::Temporal::Ideal => 0,
+            };
+            observer.message(&format!(
+                "resuming at frame {start} ({done} frames already staged; warm-up {warmup} frames)"
+            ));
+            job.range = Some(start..range.end);
+            job.warmup = warmup;
+        }
+        times = magnify_frames(
+            gpu,
+            &fft,
+            &job,
+            info.frames,
+            |t| src.read_frame(t),
+            |_, _, f| sink.write_frame(&f),
+            observer,
+        )?;
+    }
     sink.finish()?;
     Ok(MagnifyReport {
         output: output.to_path_buf(),
         width: info.width,
         height: info.height,
-        frames: range.len(),
+        frames: range.end - start,
         fps: job.params.fps,
         device_bytes: plan.memory.total,
         times,
     })
+}
+
+/// The parameters that define a magnification's output, as `params.json` stores them: the
+/// input (path, size, frames), the frame range and every magnification parameter.
+fn job_params(
+    input: &Path,
+    info: &crate::video::SourceInfo,
+    job: &MagnifyJob,
+    range: &std::ops::Range<usize>,
+) -> Result<serde_json::Value> {
+    let mut map = match serde_json::to_value(&job.params) {
+        Ok(serde_json::Value::Object(m)) => m,
+        _ => serde_json::Map::new(),
+    };
+    let input = std::fs::canonicalize(input).unwrap_or_else(|_| input.to_path_buf());
+    let extra = serde_json::json!({
+        "command": "magnify",
+        "input": input.display().to_string(),
+        "input_size": [info.width, info.height, info.channels],
+        "input_frames": info.frames,
+        "frames": [range.start, range.end],
+        "warmup": job.warmup,
+        "denoise": format!("{:?}", job.denoise),
+        "engine": format!("{:?}", job.engine),
+    });
+    if let serde_json::Value::Object(e) = extra {
+        map.extend(e);
+    }
+    Ok(serde_json::Value::Object(map))
 }
 
 /// What [`magnify_recording`] did.

@@ -98,6 +98,12 @@ impl MagnifyParams {
         }
     }
 
+    /// [`MagnifyParams::new`] without a frame rate: the recording gives it
+    /// ([`driver::magnify_recording`]).
+    pub fn for_recording(alpha: f64, band: (f64, f64)) -> MagnifyParams {
+        MagnifyParams::new(alpha, band, f64::NAN)
+    }
+
     /// Check every parameter; the error names the option and its valid range.
     pub fn validate(&self) -> Result<()> {
         if self.alphas.is_empty() {

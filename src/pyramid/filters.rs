@@ -536,7 +536,8 @@ impl Design {
     /// Smooth banks on even sizes: first row / column forced to the high-pass.
     fn in_even_edge(&self, r: usize, c: usize) -> bool {
         self.radial.kind.is_smooth()
-            && ((self.height % 2 == 0 && r == 0) || (self.width % 2 == 0 && c == 0))
+            && ((self.height.is_multiple_of(2) && r == 0)
+                || (self.width.is_multiple_of(2) && c == 0))
     }
 
     /// Symmetric bounding half-extents (dr, dc) of the pixels with `rad < outer`.

@@ -268,7 +268,7 @@ pub fn columns_layout(shape: &LevelShape) -> Strided {
 /// Whether the load and accumulate hooks have two-element forms for a grid of `full_width`
 /// columns (their vec4 views of the spectrum need it even).
 pub fn pair_hooks(full_width: usize) -> bool {
-    full_width % 2 == 0
+    full_width.is_multiple_of(2)
 }
 
 /// The build's row transforms: inverse, loading `spectrum · filter`, skipping dead rows,

@@ -79,12 +79,12 @@ pub fn write_report(
     put("sweep.csv", s.as_bytes())?;
 
     // fits.csv
-    let mut s = String::from("denoise,tracker,psi,r2,slope,intercept,psi_self\n");
+    let mut s = String::from("denoise,tracker,psi,r2,slope,intercept,psi_self,role\n");
     for f in &r.fits {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{}",
-            f.denoise, f.tracker, f.psi, f.r2, f.slope, f.intercept, f.psi_self
+            "{},{},{},{},{},{},{},{}",
+            f.denoise, f.tracker, f.psi, f.r2, f.slope, f.intercept, f.psi_self, f.role
         );
     }
     put("fits.csv", s.as_bytes())?;
@@ -92,13 +92,13 @@ pub fn write_report(
     // fidelity.csv: every pyramid variant × enhancement × tracker; fidelity_alpha.csv per α;
     // gabor_levels.csv: the Gabor model of each variant's levels.
     let mut s = String::from(
-        "variant,bank,depth,pad,octaves,levels,grid_h,grid_w,denoise,tracker,psi,r2,psi_self,abs_psi_minus_1\n",
+        "variant,bank,depth,pad,octaves,levels,grid_h,grid_w,denoise,tracker,psi,r2,psi_self,abs_psi_minus_1,role\n",
     );
     for v in &r.fidelity {
         for f in &v.fits {
             let _ = writeln!(
                 s,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 v.label,
                 v.pyramid.kind.name(),
                 v.pyramid.depth,
@@ -112,7 +112,8 @@ pub fn write_report(
                 f.psi,
                 f.r2,
                 f.psi_self,
-                (f.psi - 1.0).abs()
+                (f.psi - 1.0).abs(),
+                f.role
             );
         }
     }
@@ -520,12 +521,24 @@ fn report_markdown(r: &SweepResult, notes: &[String], delta_e: &[(f64, f64)]) ->
             .find(|p| p.0 == f.denoise && p.1 == f.tracker)
             .map(|p| (format!("{:.3}", p.2), format!("{:.4}", p.3)))
             .unwrap_or(("—".into(), "—".into()));
+        let role = if super::sweep::tracker_role(&f.tracker) == "independent" {
+            ""
+        } else {
+            " (consistency check)"
+        };
         let _ = writeln!(
             m,
-            "| {} | {} | {:.3} | {:.4} | {} | {} |",
+            "| {}{role} | {} | {:.3} | {:.4} | {} | {} |",
             f.tracker, f.denoise, f.psi, f.r2, paper.0, paper.1
         );
     }
+    let _ = writeln!(
+        m,
+        "\nThe phase-based tracker is a consistency check, not a measurement of fidelity: it \
+         decomposes the magnified video with the same kind of pyramid and reads back the phase \
+         shift the magnifier applied. Fidelity is judged by the independent trackers (centroid, \
+         KLT); fits.csv says which is which (column `role`)."
+    );
     if let Some(f) = r
         .fits
         .iter()
@@ -664,11 +677,12 @@ fn fidelity_markdown(r: &SweepResult) -> String {
         .iter()
         .flat_map(|v| v.fits.iter().map(move |f| (v, f)))
         .filter(|(_, f)| f.r2.is_finite())
+        .filter(|(_, f)| super::sweep::tracker_role(&f.tracker) == "independent")
         .min_by(|a, b| (a.1.psi - 1.0).abs().total_cmp(&(b.1.psi - 1.0).abs()));
     if let Some((v, f)) = best {
         let _ = writeln!(
             m,
-            "\nClosest to faithful: {} with {} / {}: ψ = {:.3} (|ψ−1| = {:.3}), R² = {:.4} \
+            "\nClosest to faithful by an independent tracker: {} with {} / {}: ψ = {:.3} (|ψ−1| = {:.3}), R² = {:.4} \
              (paper, KLT: ψ = 1.104, R² = 0.9987).\n",
             v.label,
             f.denoise,
@@ -707,6 +721,23 @@ fn fidelity_markdown(r: &SweepResult) -> String {
         }
     }
     m
+}
+
+/// How far magnified motion measures from (1+α)·δ' for a scaling factor ψ (slope = δ'/ψ): "short"
+/// for ψ > 1, "long" for ψ < 1, "within 0.5 %" when it rounds to zero (never "-0 %").
+fn shortfall(psi: f64) -> String {
+    let pct = 100.0 * (1.0 - 1.0 / psi);
+    if !pct.is_finite() {
+        "how far magnified motion is from (1+α)·δ' is not defined here".to_string()
+    } else if pct.abs() < 0.5 {
+        "magnified motion measures within 0.5 % of (1+α)·δ' on average over the sweep".to_string()
+    } else {
+        format!(
+            "magnified motion measures {:.0} % {} (1+α)·δ' on average over the sweep",
+            pct.abs(),
+            if pct > 0.0 { "short of" } else { "beyond" }
+        )
+    }
 }
 
 fn fit<'a>(r: &'a SweepResult, d: &str, t: &str) -> Option<&'a super::sweep::FitRow> {
@@ -751,7 +782,9 @@ pub fn findings(r: &SweepResult) -> String {
     }
     if let Some(ph) = fit(r, "none", "phase") {
         out.push(format!(
-            "phase-based tracking of the magnified video gives ψ {:.3}, R² {:.4}",
+            "phase-based tracking of the magnified video gives ψ {:.3}, R² {:.4} (a consistency \
+             check of the magnifier, not a fidelity measurement: it reads back the phase shift \
+             the magnifier applied)",
             ph.psi, ph.r2
         ));
     }
@@ -778,19 +811,23 @@ pub fn findings(r: &SweepResult) -> String {
             if 2 * grows > total { ", as the paper found" } else { ", which does not support the paper's finding" }
         ));
     }
-    let best = r.fits.iter().min_by(|a, b| {
-        dev(a)
-            .partial_cmp(&dev(b))
-            .unwrap_or(std::cmp::Ordering::Equal)
-    });
+    let best = r
+        .fits
+        .iter()
+        .filter(|f| super::sweep::tracker_role(&f.tracker) == "independent" && f.psi.is_finite())
+        .min_by(|a, b| {
+            dev(a)
+                .partial_cmp(&dev(b))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
     if let Some(b) = best {
         out.push(format!(
-            "the combination closest to faithful magnification is {} with {} (ψ {:.3}, R² {:.4}); magnified motion still measures {:.0} % short of (1+α)·δ' on average over the sweep",
+            "by independent trackers the combination closest to faithful magnification is {} with {} (ψ {:.3}, R² {:.4}); {}",
             b.tracker,
             b.denoise,
             b.psi,
             b.r2,
-            100.0 * (1.0 - 1.0 / b.psi)
+            shortfall(b.psi)
         ));
     }
     let mut s = out.join("; ");

@@ -132,6 +132,19 @@ pub struct SweepRow {
     pub trac: f64,
 }
 
+/// What a tracker's ψ says about the magnified video: `"independent"` for trackers that measure
+/// the picture (centroid, KLT), `"consistency check"` for the phase-based tracker, which
+/// decomposes the magnified video with the same kind of pyramid and reads back the phase shift
+/// the magnifier applied (ψ ≈ 1 says the magnifier did what it was told, not that the picture
+/// moved by (1+α)·δ). Fidelity is judged by independent trackers only.
+pub fn tracker_role(tracker: &str) -> &'static str {
+    if tracker == "phase" {
+        "consistency check"
+    } else {
+        "independent"
+    }
+}
+
 /// One row of `fits.csv` (Tables 2-3).
 #[derive(Clone, Debug, Serialize)]
 pub struct FitRow {
@@ -150,6 +163,8 @@ pub struct FitRow {
     pub slope: f64,
     /// Intercept, px.
     pub intercept: f64,
+    /// [`tracker_role`] of the tracker.
+    pub role: &'static str,
 }
 
 /// What the sweep measured, plus what the report needs to draw.
@@ -616,6 +631,7 @@ fn run_variant(
                         r2: f.line.r2,
                         slope: f.line.slope,
                         intercept: f.line.intercept,
+                        role: tracker_role(kind.name()),
                     });
                 }
             }

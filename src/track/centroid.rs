@@ -20,6 +20,15 @@
 //!   coverage, the weights are the coverages and the centroid is exact to well under 0.01 px on a
 //!   rendered square (see tests).
 //!
+//! Polarity (`Auto`, the default, decided once on the reference frame): the class that covers
+//! more of the ROI's one-pixel border is the background. This reads a tight ROI right (an
+//! object larger than half its ROI) and an object that crosses the ROI's border, such as a beam
+//! running through it. Crossing has a price the tracker cannot remove: the ROI clips the object
+//! where it crosses, so motion *along* the crossing direction is invisible to the centroid (the
+//! clipped part does not move), and motion across it is measured in full. Draw the ROI across a
+//! beam for motion perpendicular to the beam; when the object covers most of the border, give
+//! `--polarity` explicitly.
+//!
 //! Positions are pixel centres at integer coordinates, +x right, +y down (Eq. 13 negates ȳ; we
 //! keep image-down, see [`crate::track`]).
 
@@ -36,8 +45,9 @@ pub enum Polarity {
     Dark,
     /// A bright object on a dark background.
     Bright,
-    /// Decided once on the reference frame: the class (below / above the threshold) with fewer
-    /// pixels in the ROI is the object.
+    /// Decided once on the reference frame from the ROI's border: the class (below / above
+    /// the threshold) that covers more of the ROI's one-pixel border is the background, the
+    /// other the object (equal cover: the class with fewer ROI pixels is the object).
     Auto,
 }
 
@@ -169,10 +179,45 @@ fn roi_values(plane: &[f32], width: usize, roi: &Roi) -> Vec<f32> {
     v
 }
 
-/// Resolves `Auto` polarity: the class with fewer ROI pixels is the object (ties: dark).
-fn resolve_polarity(values: &[f32], threshold: f32, polarity: Polarity) -> Polarity {
+/// Resolves `Auto` polarity from the ROI's border: the class (below / above the threshold) that
+/// covers more of the ROI's one-pixel border is the background, the other the object. A tight
+/// ROI around an object (object larger than half the ROI) is thus read right, and so is an object
+/// that crosses the ROI's border (a beam running through it), as long as the background still
+/// covers more of the border than the object does. When both classes cover the border equally
+/// the class with fewer pixels in the ROI is the object (ties: dark).
+fn resolve_polarity(
+    values: &[f32],
+    w: usize,
+    h: usize,
+    threshold: f32,
+    polarity: Polarity,
+) -> Polarity {
     match polarity {
         Polarity::Auto => {
+            let (mut below, mut total) = (0usize, 0usize);
+            for y in 0..h {
+                let row = &values[y * w..(y + 1) * w];
+                if y == 0 || y + 1 == h {
+                    below += row.iter().filter(|&&v| v < threshold).count();
+                    total += w;
+                } else {
+                    below += (row[0] < threshold) as usize;
+                    total += 1;
+                    if w > 1 {
+                        below += (row[w - 1] < threshold) as usize;
+                        total += 1;
+                    }
+                }
+            }
+            let above = total - below;
+            if below != above {
+                // The border's majority is the background.
+                return if below > above {
+                    Polarity::Bright
+                } else {
+                    Polarity::Dark
+                };
+            }
             let below = values.iter().filter(|&&v| v < threshold).count();
             if below <= values.len() - below {
                 Polarity::Dark
@@ -251,7 +296,7 @@ pub fn measure_centroid(frame: &Frame, opts: &CentroidOptions) -> Result<Centroi
             t
         }
     };
-    let polarity = resolve_polarity(&values, threshold, opts.polarity);
+    let polarity = resolve_polarity(&values, roi.w, roi.h, threshold, opts.polarity);
     let mask: Vec<bool> = values
         .iter()
         .map(|&v| is_object(v, threshold, polarity))
@@ -427,5 +472,84 @@ mod tests {
         let flat = Frame::filled(20, 10, 1, 0.5);
         let e = measure_centroid(&flat, &CentroidOptions::default()).unwrap_err();
         assert!(e.to_string().contains("nothing to threshold"), "{e}");
+    }
+
+    /// A `w × h` frame, background `bg`, with `value` over rows `y0..y1` and columns `x0..x1`.
+    fn block(
+        w: usize,
+        h: usize,
+        bg: f32,
+        value: f32,
+        (x0, x1): (usize, usize),
+        (y0, y1): (usize, usize),
+    ) -> Frame {
+        let mut f = Frame::filled(w, h, 1, bg);
+        for y in y0..y1 {
+            for x in x0..x1 {
+                f.data[y * w + x] = value;
+            }
+        }
+        f
+    }
+
+    /// Issue 17.2: a dark 101 px square in a tight 141 × 141 ROI fills more than half of it;
+    /// the class that covers the ROI's border is the background, so both centroids follow the
+    /// square (the "fewer pixels" rule tracked the background, with the wrong sign).
+    #[test]
+    fn auto_polarity_tight_roi_follows_the_object() {
+        let roi = Some(Roi {
+            x: 30,
+            y: 30,
+            w: 141,
+            h: 141,
+        });
+        let reference = block(200, 200, 0.9, 0.1, (50, 151), (50, 151));
+        let moved = block(200, 200, 0.9, 0.1, (50, 151), (53, 154));
+        for weighted in [false, true] {
+            let opts = CentroidOptions {
+                roi,
+                weighted,
+                ..Default::default()
+            };
+            let mut t = CentroidTracker::new(&reference, opts).unwrap();
+            assert_eq!(t.reference().polarity, Polarity::Dark);
+            let d = t.track(&moved).unwrap();
+            assert!(
+                (d.dy - 3.0).abs() < 1e-9 && d.dx.abs() < 1e-9,
+                "weighted {weighted}: {d:?}"
+            );
+        }
+    }
+
+    /// An object crossing the ROI's border (a bright beam running through the ROI, as in
+    /// `make demo-real`): the background still covers most of the border, so the beam is the
+    /// object and its vertical motion is measured; along the beam the ROI clips it, so the
+    /// centroid cannot see motion in x (documented in the module docs).
+    #[test]
+    fn auto_polarity_object_crossing_the_roi_border() {
+        let roi = Some(Roi {
+            x: 10,
+            y: 10,
+            w: 60,
+            h: 40,
+        });
+        for (thick, shift) in [(10usize, 2usize), (26, 3)] {
+            let reference = block(80, 60, 0.2, 0.7, (0, 80), (20, 20 + thick));
+            let moved = block(80, 60, 0.2, 0.7, (0, 80), (20 + shift, 20 + thick + shift));
+            for weighted in [false, true] {
+                let opts = CentroidOptions {
+                    roi,
+                    weighted,
+                    ..Default::default()
+                };
+                let mut t = CentroidTracker::new(&reference, opts).unwrap();
+                assert_eq!(t.reference().polarity, Polarity::Bright, "thick {thick}");
+                let d = t.track(&moved).unwrap();
+                assert!(
+                    (d.dy - shift as f64).abs() < 1e-9 && d.dx.abs() < 1e-9,
+                    "thick {thick} weighted {weighted}: {d:?}"
+                );
+            }
+        }
     }
 }

@@ -1,4 +1,5 @@
-//! Phantom `.cine` recordings (uncompressed mono: 8-bit, 16-bit and 12-bit packed).
+//! Phantom `.cine` recordings (uncompressed mono: 8-bit, 16-bit, packed 12-bit and packed
+//! 10-bit).
 //!
 //! Layout (all little-endian; offsets in bytes):
 //!
@@ -8,7 +9,8 @@
 //! * `BITMAPINFOHEADER` at `OffImageHeader` (40 bytes): `biWidth` i32 @4, `biHeight` i32 @8
 //!   (positive: rows stored bottom-up, as in a Windows DIB; negative: top-down), `biPlanes` u16
 //!   @12, `biBitCount` u16 @14 (8 or 16), `biCompression` u32 @16 (0 = `BI_RGB`,
-//!   256 = `BI_PACKED`), `biSizeImage` u32 @20.
+//!   256 = `BI_PACKED`: 10-bit packed, 1024 = `BI_PACKED_12L`: 12-bit packed), `biSizeImage`
+//!   u32 @20.
 //! * `SETUP` at `OffSetup`: `FrameRate16` u16 @0, mark `"ST"` u16 @140, `Length` u16 @142,
 //!   `CameraVersion` u32 @792, `FrameRate` u32 @768 (frames per second), `RealBPP` u32 @896
 //!   (real bit depth of the sensor data).
@@ -16,14 +18,21 @@
 //!   annotation block whose first u32 is the block size `A` (≥ 8) and whose last u32 is the
 //!   image size in bytes; the pixels follow at `offset + A`.
 //!
-//! Packed 12-bit frames (`BI_PACKED`, `RealBPP` 12) are a big-endian bit stream: three bytes hold
-//! two pixels (as in Photron MRAW). Packed 10-bit frames are log-encoded through a camera LUT and
-//! are refused. Samples are normalised by the storage maximum: 8-bit `/255`, 16-bit `/65535`
-//! (also when `RealBPP` is 12 or 14), packed 12-bit `/4095`.
+//! Packed frames are a big-endian bit stream (the first pixel in the most significant bits of the
+//! first byte). Packed 12-bit (`BI_PACKED_12L`; also `BI_PACKED` when `biSizeImage` is
+//! 12-bit-sized and `RealBPP` is 12, as older writers made them): three bytes hold two pixels,
+//! `p0 = b0 << 4 | b1 >> 4`, `p1 = (b1 & 0xF) << 8 | b2` (as in Photron MRAW). Packed 10-bit
+//! (`BI_PACKED`): five bytes hold four 10-bit codes, `c0 = b0 << 2 | b1 >> 6`,
+//! `c1 = (b1 & 0x3F) << 4 | b2 >> 4`, `c2 = (b2 & 0xF) << 6 | b3 >> 2`, `c3 = (b3 & 3) << 8 | b4`;
+//! each code is the camera's log encoding of a 12-bit sample, restored through Phantom's
+//! published 10 → 12-bit table ([`super::phantom_lut`]), so the effective depth is 12 bits.
+//! Samples are normalised by the storage maximum: 8-bit `/255`, 16-bit `/65535` (also when
+//! `RealBPP` is 12 or 14), packed 12-bit `/4095`, packed 10-bit `table[code] / 4095` (no
+//! black/white-level stretch: the table's own range, 2..4095, is kept).
 
 use std::path::{Path, PathBuf};
 
-use super::mapped::{decode_samples, i32_at, u16_at, u32_at, u64_at, MappedFile};
+use super::mapped::{decode_samples, i32_at, reason_of, u16_at, u32_at, u64_at, RecordingFile};
 use super::{index_error, Limits, SourceInfo};
 use crate::error::{Error, Result};
 use crate::frame::Frame;
@@ -32,8 +41,10 @@ use crate::frame::Frame;
 pub const CINE_MAGIC: u16 = u16::from_le_bytes(*b"CI");
 /// Mark at SETUP offset 140: the bytes `"ST"`.
 pub const SETUP_MARK: u16 = u16::from_le_bytes(*b"ST");
-/// `biCompression` of packed 10/12-bit frames.
+/// `biCompression` of packed 10-bit frames (older writers also used it for packed 12-bit).
 pub const BI_PACKED: u32 = 256;
+/// `biCompression` of packed 12-bit frames.
+pub const BI_PACKED_12L: u32 = 1024;
 /// Size of the CINEFILEHEADER in bytes.
 pub const CINEFILEHEADER_SIZE: usize = 44;
 /// Size of the BITMAPINFOHEADER in bytes.
@@ -58,7 +69,7 @@ pub struct CineHeader {
     pub height: usize,
     /// `true` when rows are stored bottom-up (`biHeight > 0`).
     pub bottom_up: bool,
-    /// Storage bits per sample: 8, 16, or 12 for packed frames.
+    /// Storage bits per sample: 8, 16, or 10 / 12 for packed frames.
     pub storage_bits: u32,
     /// Real bit depth (`RealBPP`, or the storage depth when absent).
     pub real_bits: u32,
@@ -80,6 +91,29 @@ impl CineHeader {
 /// Parse the headers and offset table of a whole `.cine` file held in `data`. Every offset is
 /// checked against `data.len()`; `limits` bounds the frame size. `path` names the file in errors.
 pub fn parse_cine_header(path: &Path, data: &[u8], limits: &Limits) -> Result<CineHeader> {
+    parse_cine_header_in(path, data, data.len() as u64, limits)
+}
+
+/// Bytes at the start of a `.cine` that hold its headers and offset table, from its
+/// CINEFILEHEADER (`head`, at least 44 bytes), capped to `file_len`.
+fn header_region(head: &[u8], file_len: u64) -> u64 {
+    let r32 = |o| u32_at(head, o).unwrap_or(0) as u64;
+    let (off_bih, off_setup, off_offsets, count) = (r32(24), r32(28), r32(32), r32(20));
+    let end = (off_bih + BITMAPINFOHEADER_SIZE as u64)
+        .max(off_setup + SETUP_MIN_LENGTH as u64)
+        .max(off_offsets.saturating_add(count.saturating_mul(8)))
+        .max(CINEFILEHEADER_SIZE as u64);
+    end.min(file_len)
+}
+
+/// [`parse_cine_header`] of a file of `file_len` bytes whose first bytes (all of its headers
+/// and its offset table, or the whole file if shorter) are `data`.
+fn parse_cine_header_in(
+    path: &Path,
+    data: &[u8],
+    file_len: u64,
+    limits: &Limits,
+) -> Result<CineHeader> {
     let bad = |what: String| Error::input(path, what);
     let short = |what: &str| {
         bad(format!(
@@ -125,6 +159,7 @@ pub fn parse_cine_header(path: &Path, data: &[u8], limits: &Limits) -> Result<Ci
     let bi_height = i32_at(data, off_bih + 8).unwrap_or(0);
     let bi_bit_count = r16(off_bih + 14);
     let bi_compression = r32(off_bih + 16);
+    let bi_size_image = r32(off_bih + 20);
     if bi_width <= 0 || bi_height == 0 {
         return Err(bad(format!(
             "BITMAPINFOHEADER gives an impossible frame size {bi_width}×{bi_height}"
@@ -170,23 +205,21 @@ pub fn parse_cine_header(path: &Path, data: &[u8], limits: &Limits) -> Result<Ci
                 "{bi_bit_count}-bit colour cine frames are not supported; export as mono"
             )))
         }
-        (BI_PACKED, _) => match real_bpp {
-            12 => (12, 12),
-            10 => {
-                return Err(bad(
-                    "packed 10-bit cine frames (log-encoded through a camera LUT) are not supported; export as 16-bit".into(),
-                ))
+        (BI_PACKED_12L, _) => (12, 12),
+        (BI_PACKED, _) => {
+            // 10-bit packed, unless the frame size and RealBPP say 12-bit (older writers).
+            let pixels = (width as u64).saturating_mul(height as u64);
+            let size_12 = pixels.saturating_mul(3) / 2;
+            if u64::from(bi_size_image) == size_12 && real_bpp == 12 {
+                (12, 12)
+            } else {
+                (10, 12)
             }
-            b => {
-                return Err(bad(format!(
-                    "unsupported bit depth: packed frames with RealBPP {b} (only 12 is supported)"
-                )))
-            }
-        },
+        }
         (0, b) => {
             return Err(bad(format!(
-                "unsupported bit depth {b}: mono cine frames must be 8 or 16 bits (or packed 12)"
-            )))
+            "unsupported bit depth {b}: mono cine frames must be 8 or 16 bits (or packed 10 or 12)"
+        )))
         }
         (c, _) => {
             return Err(bad(format!(
@@ -216,13 +249,9 @@ pub fn parse_cine_header(path: &Path, data: &[u8], limits: &Limits) -> Result<Ci
     let mut frame_offsets = Vec::with_capacity(image_count);
     for i in 0..image_count {
         let off = u64_at(data, off_offsets + 8 * i).unwrap_or(u64::MAX);
-        if off
-            .checked_add(min_frame)
-            .is_none_or(|e| e > data.len() as u64)
-        {
+        if off.checked_add(min_frame).is_none_or(|e| e > file_len) {
             return Err(bad(format!(
-                "frame {i} offset {off} is past the end of the file ({} bytes, a frame needs {min_frame}); the file is truncated or damaged",
-                data.len()
+                "frame {i} offset {off} is past the end of the file ({file_len} bytes, a frame needs {min_frame}); the file is truncated or damaged"
             )));
         }
         frame_offsets.push(off);
@@ -243,16 +272,25 @@ pub fn parse_cine_header(path: &Path, data: &[u8], limits: &Limits) -> Result<Ci
 pub struct CineSource {
     info: SourceInfo,
     header: CineHeader,
-    map: MappedFile,
+    file: RecordingFile,
     path: PathBuf,
 }
 
 impl CineSource {
-    /// Open and validate a `.cine` file (memory-mapped; frames decoded on demand).
+    /// Open and validate a `.cine` file (its headers and offset table are read; frames are
+    /// read and decoded on demand).
     pub fn open(path: &Path, limits: &Limits) -> Result<Self> {
-        let map = MappedFile::open(path)?;
-        let header = parse_cine_header(path, map.data(), limits)?;
-        map.release(0, map.len());
+        let mut file = RecordingFile::open(path)?;
+        let head = file.head(CINEFILEHEADER_SIZE as u64)?;
+        let region = header_region(&head, file.len());
+        if region > 1 << 30 {
+            return Err(Error::input(
+                path,
+                format!("the headers and offset table claim {region} bytes; the header is damaged"),
+            ));
+        }
+        let data = file.head(region)?;
+        let header = parse_cine_header_in(path, &data, file.len(), limits)?;
         let mut info = SourceInfo::new(
             "phantom-cine",
             header.width,
@@ -262,13 +300,18 @@ impl CineSource {
         );
         info.path = Some(path.to_path_buf());
         info.effective_bits = header.real_bits;
+        info.packing = match header.storage_bits {
+            10 => Some("packed, log-encoded (10 → 12-bit table)".into()),
+            12 => Some("packed".into()),
+            _ => None,
+        };
         info.record_fps = header.fps;
         info.fps = header.fps;
         info.camera = header.camera_version.map(|v| format!("Phantom v{v}"));
         Ok(CineSource {
             info,
             header,
-            map,
+            file,
             path: path.to_path_buf(),
         })
     }
@@ -280,14 +323,18 @@ impl CineSource {
 
     /// Locate frame `index`: `(annotation block offset, annotation size, pixel offset, pixel
     /// bytes available)`, all checked against the file.
-    fn locate(&self, index: usize) -> Result<(u64, u64, u64, u64)> {
+    fn locate(&mut self, index: usize) -> Result<(u64, u64, u64, u64)> {
         let off = *self
             .header
             .frame_offsets
             .get(index)
             .ok_or_else(|| index_error(&self.info, index))?;
-        let data = self.map.data();
-        let ann = u32_at(data, off as usize).unwrap_or(0) as u64;
+        let frame_error =
+            |path: &Path, e: Error| Error::input(path, format!("frame {index}: {}", reason_of(&e)));
+        let ann = self
+            .file
+            .u32_at(off)
+            .map_err(|e| frame_error(&self.path, e))? as u64;
         if ann < 8 {
             return Err(Error::input(
                 &self.path,
@@ -298,25 +345,28 @@ impl CineSource {
         }
         let size_at = off
             .checked_add(ann - 4)
-            .filter(|&s| s.saturating_add(4) <= self.map.len())
+            .filter(|&s| s.saturating_add(4) <= self.file.len())
             .ok_or_else(|| {
                 Error::input(
                     &self.path,
                     format!(
                         "frame {index}: annotation block of {ann} bytes at offset {off} runs past the end of the file ({} bytes)",
-                        self.map.len()
+                        self.file.len()
                     ),
                 )
             })?;
-        let image_size = u32_at(data, size_at as usize).unwrap_or(0) as u64;
+        let image_size = self
+            .file
+            .u32_at(size_at)
+            .map_err(|e| frame_error(&self.path, e))? as u64;
         Ok((off, ann, off + ann, image_size))
     }
 
     /// The annotation bytes of frame `index` (the block without its leading size word and
     /// trailing image-size word).
-    pub fn annotation(&self, index: usize) -> Result<Vec<u8>> {
+    pub fn annotation(&mut self, index: usize) -> Result<Vec<u8>> {
         let (off, ann, _, _) = self.locate(index)?;
-        Ok(self.map.bytes(off + 4, ann - 8)?.to_vec())
+        Ok(self.file.read(off + 4, ann - 8)?.to_vec())
     }
 }
 
@@ -326,7 +376,7 @@ impl super::FrameSource for CineSource {
     }
 
     fn read_frame(&mut self, index: usize) -> Result<Frame> {
-        let (off, _, pix, image_size) = self.locate(index)?;
+        let (_, _, pix, image_size) = self.locate(index)?;
         let (w, h) = (self.header.width, self.header.height);
         let bits = self.header.storage_bits;
         let need = self.header.frame_bytes().unwrap_or(usize::MAX) as u64;
@@ -338,19 +388,24 @@ impl super::FrameSource for CineSource {
                 ),
             ));
         }
-        let raw = self.map.bytes(pix, need).map_err(|_| {
-            Error::input(
-                &self.path,
-                format!(
-                    "frame {index}: pixels {pix}..{} run past the end of the file ({} bytes)",
-                    pix.saturating_add(need),
-                    self.map.len()
-                ),
-            )
+        let len = self.file.len();
+        let path = self.path.clone();
+        let raw = self.file.read(pix, need).map_err(|e| {
+            if pix.saturating_add(need) > len {
+                Error::input(
+                    &path,
+                    format!(
+                        "frame {index}: pixels {pix}..{} run past the end of the file ({len} bytes)",
+                        pix.saturating_add(need),
+                    ),
+                )
+            } else {
+                Error::input(&path, format!("frame {index}: {}", reason_of(&e)))
+            }
         })?;
         let mut data = vec![0f32; w * h];
-        if bits == 12 {
-            decode_samples(raw, 12, &mut data);
+        if bits == 10 || bits == 12 {
+            decode_samples(raw, bits, &mut data);
             if self.header.bottom_up {
                 flip_rows(&mut data, w);
             }
@@ -361,7 +416,6 @@ impl super::FrameSource for CineSource {
                 decode_samples(src, bits, &mut data[dst_y * w..(dst_y + 1) * w]);
             }
         }
-        self.map.release(off, pix - off + need);
         Ok(Frame::grey(w, h, data))
     }
 }

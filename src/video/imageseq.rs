@@ -79,7 +79,14 @@ impl super::FrameSource for ImageSequence {
             ));
         }
         let img = decoder(path, &self.limits)
-            .and_then(|d| DynamicImage::from_decoder(d).map_err(|e| corrupt(path, &e)))?;
+            .and_then(|d| DynamicImage::from_decoder(d).map_err(|e| corrupt(path, &e)))
+            .map_err(|e| match e {
+                // Name the frame as well as the file.
+                Error::Input { path, reason } => {
+                    Error::input(path, format!("frame {index}: {reason}"))
+                }
+                other => other,
+            })?;
         Ok(to_frame(img, self.info.channels))
     }
 }

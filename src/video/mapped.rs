@@ -1,102 +1,116 @@
-//! Read-only memory maps of recording files that stay small in resident memory.
+//! Positional reads of recording files (`.mraw`, `.cine`).
+//!
+//! Frames are read with `pread` into one reused buffer, not through a memory map: a file that
+//! another process truncates while we read it is then an error naming the file and the frame
+//! (a memory map would fault with SIGBUS and kill the process), and reading a long recording
+//! end to end does not grow resident memory (the kernel's page cache is not ours).
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use memmap2::Mmap;
-
+use super::phantom_lut::LIN_LUT_10_TO_12;
 use crate::error::{Error, Result};
 
-/// A read-only map of a whole file. Pages touched by [`MappedFile::bytes`] are handed back to
-/// the kernel with [`MappedFile::release`], so reading a long recording end to end does not grow
-/// resident memory.
-pub(crate) struct MappedFile {
+/// A recording file opened for positional reads.
+pub(crate) struct RecordingFile {
     path: PathBuf,
-    map: Option<Mmap>,
+    file: File,
+    len: u64,
+    buf: Vec<u8>,
 }
 
-impl MappedFile {
-    /// Map `path` (an empty file maps to an empty slice).
+impl RecordingFile {
+    /// Open `path` and note its length.
     pub(crate) fn open(path: &Path) -> Result<Self> {
         let file = File::open(path).map_err(|e| Error::io(path, e))?;
         let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
-        let map = if len == 0 {
-            None
-        } else {
-            // SAFETY: the map is read-only. If another process truncates the file while it is
-            // mapped, reads of the lost pages fault (SIGBUS); recordings are not expected to be
-            // modified while being read, as with any memory-mapped reader.
-            let map = unsafe { Mmap::map(&file) }.map_err(|e| Error::io(path, e))?;
-            Some(map)
-        };
-        Ok(MappedFile {
+        Ok(RecordingFile {
             path: path.to_path_buf(),
-            map,
+            file,
+            len,
+            buf: Vec::new(),
         })
     }
 
-    /// The whole file.
-    pub(crate) fn data(&self) -> &[u8] {
-        self.map.as_deref().unwrap_or(&[])
-    }
-
-    /// File length in bytes.
+    /// File length in bytes when opened.
     pub(crate) fn len(&self) -> u64 {
-        self.data().len() as u64
+        self.len
     }
 
-    /// Bytes `offset .. offset + len`, or an error naming the file when they are not all there.
-    pub(crate) fn bytes(&self, offset: u64, len: u64) -> Result<&[u8]> {
-        slice(&self.path, self.data(), offset, len)
-    }
-
-    /// Tell the kernel we are done with `offset .. offset + len` so its pages leave our resident
-    /// set (they are re-read from the file if needed again).
-    pub(crate) fn release(&self, offset: u64, len: u64) {
-        // The kernel maps whole page-cache folios (up to 2 MiB) and a fault-around window
-        // (64 KiB) on each fault, which can bring back pages *behind* the frame that were
-        // released earlier; so the released range starts at the 2 MiB boundary at or below
-        // 64 KiB before the frame.
-        const FOLIO: u64 = 2 << 20;
-        const AROUND: u64 = 64 << 10;
-        let Some(end) = offset.checked_add(len) else {
-            return;
-        };
-        let start = offset.saturating_sub(AROUND) / FOLIO * FOLIO;
-        #[cfg(unix)]
-        if let (Some(map), Ok(off), Ok(len)) = (
-            self.map.as_ref(),
-            usize::try_from(start),
-            usize::try_from(end - start),
-        ) {
-            if off.checked_add(len).is_some_and(|end| end <= map.len()) {
-                // SAFETY: the map is a read-only, file-backed mapping and no slice into it
-                // outlives the read that preceded this call, so dropping the pages only makes a
-                // later access fault them back in from the file; contents cannot change.
-                let _ = unsafe {
-                    map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, off, len)
-                };
-            }
+    /// Bytes `offset .. offset + len` (into the reused buffer). A file that is shorter now than
+    /// when it was opened is an error that says so.
+    pub(crate) fn read(&mut self, offset: u64, len: u64) -> Result<&[u8]> {
+        let n = usize::try_from(len)
+            .map_err(|_| Error::input(&self.path, format!("a read of {len} bytes is too large")))?;
+        if offset.checked_add(len).is_none_or(|e| e > self.len) {
+            return Err(Error::input(
+                &self.path,
+                format!(
+                    "needs bytes {offset}..{} but the file has only {} bytes; it is truncated or its header is wrong",
+                    offset.saturating_add(len),
+                    self.len
+                ),
+            ));
         }
-        #[cfg(not(unix))]
-        let _ = (start, end);
+        self.buf.resize(n, 0);
+        read_exact_at(&self.file, &mut self.buf, offset).map_err(|e| {
+            let now = std::fs::metadata(&self.path).map(|m| m.len()).ok();
+            match now {
+                Some(now) if now < offset.saturating_add(len) => Error::input(
+                    &self.path,
+                    format!(
+                        "needs bytes {offset}..{} but the file now has only {now} bytes (it had {} when opened); it was truncated while being read",
+                        offset.saturating_add(len),
+                        self.len
+                    ),
+                ),
+                _ => Error::io(&self.path, e),
+            }
+        })?;
+        Ok(&self.buf)
+    }
+
+    /// A little-endian `u32` at `offset`.
+    pub(crate) fn u32_at(&mut self, offset: u64) -> Result<u32> {
+        let b = self.read(offset, 4)?;
+        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+
+    /// The first `len` bytes (fewer if the file is shorter), as an owned buffer.
+    pub(crate) fn head(&mut self, len: u64) -> Result<Vec<u8>> {
+        let len = len.min(self.len);
+        Ok(self.read(0, len)?.to_vec())
     }
 }
 
-/// `data[offset .. offset + len]`, checked; the error names `path` and the sizes involved.
-pub(crate) fn slice<'a>(path: &Path, data: &'a [u8], offset: u64, len: u64) -> Result<&'a [u8]> {
-    let end = offset.checked_add(len);
-    match end {
-        Some(end) if end <= data.len() as u64 => Ok(&data[offset as usize..end as usize]),
-        _ => Err(Error::input(
-            path,
-            format!(
-                "needs bytes {offset}..{} but the file has only {} bytes; it is truncated or its header is wrong",
-                offset.saturating_add(len),
-                data.len()
-            ),
-        )),
+/// The reason of an input error without its path (to prefix a frame number), else the message.
+pub(crate) fn reason_of(e: &Error) -> String {
+    match e {
+        Error::Input { reason, .. } => reason.clone(),
+        other => other.to_string(),
     }
+}
+
+#[cfg(unix)]
+fn read_exact_at(f: &File, buf: &mut [u8], offset: u64) -> std::io::Result<()> {
+    std::os::unix::fs::FileExt::read_exact_at(f, buf, offset)
+}
+
+#[cfg(windows)]
+fn read_exact_at(f: &File, mut buf: &mut [u8], mut offset: u64) -> std::io::Result<()> {
+    use std::os::windows::fs::FileExt;
+    while !buf.is_empty() {
+        match f.seek_read(buf, offset) {
+            Ok(0) => return Err(std::io::ErrorKind::UnexpectedEof.into()),
+            Ok(n) => {
+                buf = &mut buf[n..];
+                offset += n as u64;
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(())
 }
 
 /// Little-endian readers over a byte slice that never panic.
@@ -124,14 +138,30 @@ pub(crate) fn u64_at(data: &[u8], off: usize) -> Option<u64> {
     Some(u64::from_le_bytes(a))
 }
 
-/// Decode raw samples into normalised `f32`s: `bits` is 8, 12 (packed: 3 bytes hold two samples,
-/// `p0 = b0 << 4 | b1 >> 4`, `p1 = (b1 & 0xF) << 8 | b2`) or 16 (little-endian). `out` must hold
-/// exactly the number of samples in `raw`.
+/// Decode raw samples into normalised `f32`s: `bits` is 8, 10 (Phantom packed: 5 bytes hold four
+/// codes, big-endian bit order, each through [`LIN_LUT_10_TO_12`] and `/ 4095`), 12 (packed: 3
+/// bytes hold two samples, `p0 = b0 << 4 | b1 >> 4`, `p1 = (b1 & 0xF) << 8 | b2`) or 16
+/// (little-endian). `out` must hold exactly the number of samples in `raw`.
 pub(crate) fn decode_samples(raw: &[u8], bits: u32, out: &mut [f32]) {
     match bits {
         8 => {
             for (o, &b) in out.iter_mut().zip(raw) {
                 *o = b as f32 / 255.0;
+            }
+        }
+        10 => {
+            let lut = |c: u16| LIN_LUT_10_TO_12[c as usize] as f32 / 4095.0;
+            for (o, b) in out.chunks_mut(4).zip(raw.chunks(5)) {
+                let byte = |i: usize| b.get(i).copied().unwrap_or(0) as u16;
+                let codes = [
+                    (byte(0) << 2) | (byte(1) >> 6),
+                    ((byte(1) & 0x3F) << 4) | (byte(2) >> 4),
+                    ((byte(2) & 0x0F) << 6) | (byte(3) >> 2),
+                    ((byte(3) & 0x03) << 8) | byte(4),
+                ];
+                for (o, &c) in o.iter_mut().zip(&codes) {
+                    *o = lut(c);
+                }
             }
         }
         12 => {
@@ -153,11 +183,13 @@ pub(crate) fn decode_samples(raw: &[u8], bits: u32, out: &mut [f32]) {
 }
 
 /// Bytes needed for `samples` samples at `bits` per sample (12-bit packs two samples in three
-/// bytes and needs an even count), or `None` on overflow / odd 12-bit count.
+/// bytes and needs an even count; 10-bit packs four in five, the last byte padded), or `None`
+/// on overflow / odd 12-bit count.
 pub(crate) fn frame_bytes(samples: usize, bits: u32) -> Option<usize> {
     match bits {
         8 => Some(samples),
-        12 if samples % 2 == 0 => (samples / 2).checked_mul(3),
+        10 => samples.checked_mul(10).map(|b| b.div_ceil(8)),
+        12 if samples.is_multiple_of(2) => (samples / 2).checked_mul(3),
         16 => samples.checked_mul(2),
         _ => None,
     }

@@ -1,9 +1,10 @@
 //! Recordings in and out: one reader per format behind [`FrameSource`], writers behind
 //! [`writer::FrameSink`], and the Table 1 synthetic generator.
 //!
-//! Readers stream: a source holds at most one decoded frame (plus, for memory-mapped formats,
-//! the pages of the frame being decoded, which are released after each read), so memory does not
-//! depend on recording length. No header is trusted: sizes are checked against
+//! Readers stream: a source holds at most one decoded frame (plus, for camera files, one
+//! reused buffer of the frame's raw bytes, read with `pread`), so memory does not depend on
+//! recording length, and a camera file truncated while it is read is an error naming the file
+//! and the frame. No header is trusted: sizes are checked against
 //! [`Limits::max_frame_pixels`] before anything is allocated, every offset is checked against
 //! the file size, and frame counts are checked against the data actually present.
 //!
@@ -16,6 +17,7 @@ pub mod cine;
 pub mod ffmpeg;
 pub mod imageseq;
 mod mapped;
+pub mod phantom_lut;
 pub mod photron;
 pub mod synth;
 pub mod writer;
@@ -51,7 +53,9 @@ pub struct SourceInfo {
     pub fps: Option<f64>,
     /// Every `save_step`-th recorded frame was saved (1 when all were).
     pub save_step: u32,
-    /// Bits per sample in the file (8, 12 or 16); frames are normalised by `2^storage_bits − 1`.
+    /// Bits per sample in the file (8, 10, 12 or 16); frames are normalised by
+    /// `2^storage_bits − 1`, except packed 10-bit Phantom frames, which are decoded through the
+    /// camera's 10 → 12-bit table and normalised by 4095 (see [`cine`]).
     pub storage_bits: u32,
     /// Bits of real information per sample (≤ `storage_bits`), e.g. 12 in a 16-bit container.
     pub effective_bits: u32,
@@ -61,6 +65,9 @@ pub struct SourceInfo {
     pub channels: usize,
     /// Camera model, when the header names it.
     pub camera: Option<String>,
+    /// How samples are packed or encoded when not one per byte or word (`"packed"`, or
+    /// `"packed, log-encoded (10 → 12-bit table)"`), when they are.
+    pub packing: Option<String>,
 }
 
 impl SourceInfo {
@@ -81,6 +88,7 @@ impl SourceInfo {
             effective_side: None,
             channels: 1,
             camera: None,
+            packing: None,
         }
     }
 
@@ -215,7 +223,8 @@ pub(crate) fn index_error(info: &SourceInfo, index: usize) -> Error {
 }
 
 /// Video file extensions handled through ffmpeg.
-pub const VIDEO_EXTENSIONS: &[&str] = &["mp4", "avi", "mov", "mkv", "m4v", "webm"];
+/// (Other files are offered to ffprobe too; these skip the guess.)
+pub const VIDEO_EXTENSIONS: &[&str] = &["mp4", "avi", "mov", "mkv", "m4v", "webm", "gif"];
 
 /// Lower-case extension of `path`, if any.
 pub(crate) fn extension(path: &Path) -> Option<String> {
@@ -225,8 +234,8 @@ pub(crate) fn extension(path: &Path) -> Option<String> {
 }
 
 /// Open any supported recording: a directory (image sequence), `.cih`/`.cihx`/`.mraw`
-/// (Photron), `.cine` (Phantom) or a video file (`mp4`, `avi`, `mov`, `mkv`, `m4v`, `webm`,
-/// through ffmpeg).
+/// (Photron), `.cine` (Phantom), or anything else that ffprobe recognises as video (`mp4`, `avi`,
+/// `mov`, `mkv`, `webm`, animated `gif`, …), decoded through ffmpeg.
 pub fn open(path: &Path, limits: &Limits) -> Result<Box<dyn FrameSource>> {
     let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
     if meta.is_dir() {
@@ -240,10 +249,18 @@ pub fn open(path: &Path, limits: &Limits) -> Result<Box<dyn FrameSource>> {
         Some(e) if VIDEO_EXTENSIONS.contains(&e) => {
             Ok(Box::new(ffmpeg::FfmpegSource::open(path, limits)?))
         }
-        _ => Err(Error::input(
-            path,
-            "unrecognised recording format; give a directory of PNG/TIFF/BMP frames, a Photron .cih/.cihx/.mraw, a Phantom .cine or a video file (mp4, avi, mov, mkv)",
-        )),
+        // Anything else: whatever ffprobe recognises as video.
+        _ => ffmpeg::FfmpegSource::open(path, limits)
+            .map(|s| Box::new(s) as Box<dyn FrameSource>)
+            .map_err(|e| match e {
+                Error::Input { reason, .. } => Error::input(
+                    path,
+                    format!(
+                        "unrecognised recording format ({reason}); give a directory of PNG/TIFF/BMP frames, a Photron .cih/.cihx/.mraw, a Phantom .cine or a video file ffmpeg reads (mp4, mkv, avi, mov, gif, …)"
+                    ),
+                ),
+                other => other,
+            }),
     }
 }
 
@@ -273,9 +290,14 @@ impl std::fmt::Display for SourceInfo {
             .as_ref()
             .map(|s| format!(" ({s})"))
             .unwrap_or_default();
+        let packing = self
+            .packing
+            .as_ref()
+            .map(|p| format!(" ({p})"))
+            .unwrap_or_default();
         write!(
             f,
-            "bits:           {} stored, {} effective{side}",
+            "bits:           {} stored{packing}, {} effective{side}",
             self.storage_bits, self.effective_bits
         )?;
         if let Some(c) = &self.camera {

@@ -8,7 +8,7 @@
 //! between saved frames is `n / record rate`: [`SourceInfo::record_fps`] is the camera rate and
 //! [`SourceInfo::fps`] the rate of the saved frames.
 //!
-//! The `.mraw` is memory-mapped and decoded one frame at a time; its size must equal
+//! The `.mraw` is read (positional reads) and decoded one frame at a time; its size must equal
 //! `frames × frame bytes` exactly.
 
 use std::collections::HashMap;
@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use quick_xml::events::Event;
 use quick_xml::Reader;
 
-use super::mapped::{decode_samples, frame_bytes, MappedFile};
+use super::mapped::{decode_samples, frame_bytes, reason_of, RecordingFile};
 use super::{index_error, Limits, SourceInfo};
 use crate::error::{Error, Result};
 use crate::frame::Frame;
@@ -45,8 +45,14 @@ pub struct PhotronHeader {
     pub effective_bits: Option<u32>,
     /// Side of the storage word the effective bits sit on (`"lower"` / `"higher"`), if given.
     pub effective_side: Option<String>,
-    /// `true` for a colour recording ("Color Type" other than Mono).
+    /// `true` for a colour recording: the colour type says colour (`Color`, `RGB`, `Bayer…`)
+    /// or a header field names a Bayer pattern. `Mono` and `Raw` (what monochrome FASTCAM
+    /// models such as the Nova S16 "-M" write) are monochrome.
     pub colour: bool,
+    /// The colour type as the header gives it (`Mono`, `Raw`, `Color`, …), if given.
+    pub colour_type: Option<String>,
+    /// The Bayer pattern a header field names (`RGGB`, `GRBG`, `GBRG`, `BGGR`), if any.
+    pub bayer: Option<String>,
     /// Camera model, if given.
     pub camera: Option<String>,
     /// File format named by the header (`MRaw` expected), if given.
@@ -85,6 +91,13 @@ pub fn parse_cih(path: &Path, bytes: &[u8]) -> Result<PhotronHeader> {
             Field::EffectiveSide => "EffectiveBit Side",
             Field::Camera => "Camera Type",
             Field::FileFormat => "File Format",
+            Field::Bayer => {
+                // Any key naming a Bayer pattern.
+                let mut keys: Vec<&String> =
+                    fields.keys().filter(|k| k.contains("bayer")).collect();
+                keys.sort();
+                return keys.first().map(|k| ((*k).clone(), fields[*k].clone()));
+            }
         };
         get(key).map(|v| (key.to_string(), v.to_string()))
     })
@@ -126,6 +139,20 @@ pub fn parse_cihx(path: &Path, bytes: &[u8]) -> Result<PhotronHeader> {
             Field::EffectiveSide => &["cih/imageDataInfo/effectiveBit/side"],
             Field::Camera => &["cih/deviceInfo/deviceName", "cih/basicInfo/cameraName"],
             Field::FileFormat => &["cih/imageFileInfo/fileFormat"],
+            Field::Bayer => {
+                // Any element naming a Bayer pattern (e.g. under <colorInfo>).
+                let mut keys: Vec<&String> = fields
+                    .keys()
+                    .filter(|k| k.to_ascii_lowercase().contains("bayer"))
+                    .collect();
+                keys.sort();
+                return keys.first().map(|k| {
+                    (
+                        format!("<{}>", k.rsplit('/').next().unwrap_or(k)),
+                        fields[*k].clone(),
+                    )
+                });
+            }
         };
         keys.iter().find_map(|k| {
             fields.get(*k).map(|v| {
@@ -193,6 +220,7 @@ enum Field {
     EffectiveSide,
     Camera,
     FileFormat,
+    Bayer,
 }
 
 /// Validate and convert header fields; `lookup` returns `(key as the user sees it, value)`.
@@ -255,9 +283,23 @@ fn build_header(
         Some(kv) => Some(int(kv)?.min(64) as u32),
     };
     let effective_side = lookup(Field::EffectiveSide).map(|(_, v)| v.trim().to_ascii_lowercase());
-    let colour = lookup(Field::ColorType)
-        .map(|(_, v)| !v.trim().eq_ignore_ascii_case("mono"))
-        .unwrap_or(false);
+    let colour_type = lookup(Field::ColorType).map(|(_, v)| v.trim().to_string());
+    // A Bayer field counts when it names a pattern (some headers carry the field with an empty
+    // or "none" value on monochrome cameras).
+    let bayer = lookup(Field::Bayer)
+        .map(|(_, v)| v.trim().to_ascii_uppercase())
+        .filter(|v| {
+            ["RGGB", "GRBG", "GBRG", "BGGR"]
+                .iter()
+                .any(|p| v.contains(p))
+        });
+    let says_colour = colour_type.as_deref().is_some_and(|t| {
+        let t = t.to_ascii_lowercase();
+        ["color", "colour", "rgb", "bayer"]
+            .iter()
+            .any(|c| t.contains(c))
+    });
+    let colour = says_colour || bayer.is_some();
     let camera = lookup(Field::Camera)
         .map(|(_, v)| v.trim().to_string())
         .filter(|v| !v.is_empty());
@@ -275,6 +317,8 @@ fn build_header(
         effective_bits,
         effective_side,
         colour,
+        colour_type,
+        bayer,
         camera,
         file_format,
     })
@@ -283,7 +327,7 @@ fn build_header(
 /// A Photron `.mraw` recording read through its header.
 pub struct PhotronSource {
     info: SourceInfo,
-    map: MappedFile,
+    map: RecordingFile,
     frame_bytes: usize,
     samples: usize,
 }
@@ -316,9 +360,14 @@ impl PhotronSource {
             }
         }
         if header.colour {
+            let what = match (&header.bayer, &header.colour_type) {
+                (Some(p), _) => format!("colour (Bayer {p})"),
+                (None, Some(t)) => format!("colour (type {t:?})"),
+                (None, None) => "colour".to_string(),
+            };
             return Err(Error::input(
                 header_path,
-                "colour MRAW recordings are not supported; save the recording as mono MRaw or as a TIFF sequence",
+                format!("{what} MRAW recordings are not read (no demosaicing); save the recording from PFV as mono MRaw or as a TIFF sequence"),
             ));
         }
         let bits = header.color_bit;
@@ -344,7 +393,7 @@ impl PhotronSource {
                 ),
             )
         })?;
-        let map = MappedFile::open(mraw_path)?;
+        let map = RecordingFile::open(mraw_path)?;
         let expected = (frame_bytes as u64).checked_mul(header.frames as u64);
         if expected != Some(map.len()) {
             let exp = expected.map_or("more than 2^64".to_string(), |e| e.to_string());
@@ -378,6 +427,9 @@ impl PhotronSource {
         info.fps = header.record_fps.map(|r| r / header.save_step as f64);
         info.effective_bits = header.effective_bits.unwrap_or(bits).clamp(1, bits);
         info.effective_side = header.effective_side.clone();
+        if bits == 12 {
+            info.packing = Some("packed".into());
+        }
         info.camera = header.camera.clone();
         Ok(PhotronSource {
             info,
@@ -398,10 +450,17 @@ impl super::FrameSource for PhotronSource {
             return Err(index_error(&self.info, index));
         }
         let offset = index as u64 * self.frame_bytes as u64;
-        let raw = self.map.bytes(offset, self.frame_bytes as u64)?;
+        let raw = self
+            .map
+            .read(offset, self.frame_bytes as u64)
+            .map_err(|e| {
+                Error::input(
+                    self.info.path.clone().unwrap_or_default(),
+                    format!("frame {index}: {}", reason_of(&e)),
+                )
+            })?;
         let mut data = vec![0f32; self.samples];
         decode_samples(raw, self.info.storage_bits, &mut data);
-        self.map.release(offset, self.frame_bytes as u64);
         Ok(Frame::grey(self.info.width, self.info.height, data))
     }
 }

@@ -1,15 +1,21 @@
 //! Writers: 16-bit PNG or TIFF sequences and video through ffmpeg (H.264 for viewing, FFV1 for
 //! lossless archiving).
 //!
-//! Every output is written under a temporary name in the same directory
-//! (`.NAME.partial-<pid>-<n>`) and renamed to its final name only by [`FrameSink::finish`];
-//! dropping a sink without finishing removes the temporary, so nothing half-written ever sits
-//! under the final name. Sample values are written as `round(clamp(x, 0, 1) · 65535)`.
+//! Every output is staged under `.NAME.partial` in the same directory (no process id, so a rerun
+//! finds it) and renamed to its final name only by [`FrameSink::finish`]; nothing half-written
+//! ever sits under the final name. A lock file `.NAME.lock` (an advisory lock, released by the
+//! kernel when the process dies) keeps two processes from staging the same output. Dropping a
+//! sink without finishing removes the staging folder unless the sink was opened to resume
+//! ([`SinkOptions::resume`]); a killed process leaves it behind, and the next run without
+//! resume removes it. Frames of image sequences are written under a temporary name inside the
+//! staging folder and renamed, so every `frame_N` there is complete; `params.json` (the job's
+//! parameters, [`SinkOptions::params`]) sits beside them and stays in the finished output, which
+//! is how a resumed run knows it continues the same job ([`resume_state`]). Sample values are
+//! written as `round(clamp(x, 0, 1) · 65535)`.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdin, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::thread::JoinHandle;
 
 use image::{ImageBuffer, ImageFormat, Luma, Rgb};
@@ -33,22 +39,35 @@ pub enum OutputFormat {
     H264,
     /// FFV1 (lossless, `gray16le` or planar 16-bit RGB).
     Ffv1,
+    /// Animated GIF for sharing: 8-bit, lossy. Grey frames are written as 256 grey levels
+    /// (streaming); colour frames through one palette made from the whole clip (ffmpeg's
+    /// `palettegen`, which holds the clip in ffmpeg's memory until the end).
+    Gif,
 }
 
 impl OutputFormat {
-    /// Choose by extension: `.mp4`/`.mov`/`.m4v` → H.264; `.mkv`/`.avi` → FFV1;
+    /// A single video file (not a directory of frames).
+    pub fn is_video(self) -> bool {
+        matches!(
+            self,
+            OutputFormat::H264 | OutputFormat::Ffv1 | OutputFormat::Gif
+        )
+    }
+
+    /// Choose by extension: `.mp4`/`.mov`/`.m4v` → H.264; `.mkv`/`.avi` → FFV1; `.gif` → GIF;
     /// `.tif`/`.tiff` → TIFF sequence directory; `.png` or no extension → PNG sequence
     /// directory.
     pub fn from_path(path: &Path) -> Result<Self> {
         match super::extension(path).as_deref() {
             Some("mp4") | Some("mov") | Some("m4v") => Ok(OutputFormat::H264),
             Some("mkv") | Some("avi") => Ok(OutputFormat::Ffv1),
+            Some("gif") => Ok(OutputFormat::Gif),
             Some("tif") | Some("tiff") => Ok(OutputFormat::TiffSequence),
             Some("png") | None => Ok(OutputFormat::PngSequence),
             Some(e) => Err(Error::param(
                 "output",
                 format!(
-                    "unknown output extension .{e} for {}; use .mp4 (H.264), .mkv (FFV1), a directory (PNG) or a .tif directory (TIFF)",
+                    "unknown output extension .{e} for {}; use .mp4 (H.264), .mkv (FFV1), .gif, a directory (PNG) or a .tif directory (TIFF)",
                     path.display()
                 ),
             )),
@@ -67,6 +86,138 @@ pub struct SinkOptions {
     /// Index of the first frame in image-sequence names (`frame_{first_index:06}`), so shards
     /// of one recording name their frames as the whole run would.
     pub first_index: usize,
+    /// Image sequences: the job's parameters, written as `params.json` beside the frames.
+    pub params: Option<serde_json::Value>,
+    /// Image sequences: continue the staging folder's first `frames` frames
+    /// (from [`resume_state`]) and keep the staging folder if the run fails.
+    pub resume: Option<usize>,
+}
+
+/// What an image-sequence output holds for a job with the given parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ResumeState {
+    /// Nothing staged: start from the first frame.
+    Fresh,
+    /// The staging folder holds this many complete frames of the same job.
+    Continue {
+        /// Complete frames from the first.
+        frames: usize,
+    },
+    /// The output is complete and was made with the same parameters.
+    Complete,
+}
+
+/// The staging path of `output`: `.NAME.partial` beside it.
+pub fn staging_path(output: &Path) -> PathBuf {
+    let name = output
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    parent_of(output).join(format!(".{name}.partial"))
+}
+
+fn parent_of(p: &Path) -> PathBuf {
+    match p.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// The top-level keys in which two parameter objects differ.
+fn differing_keys(a: &serde_json::Value, b: &serde_json::Value) -> Vec<String> {
+    let empty = serde_json::Map::new();
+    let (ao, bo) = (
+        a.as_object().unwrap_or(&empty),
+        b.as_object().unwrap_or(&empty),
+    );
+    let mut keys: Vec<String> = ao
+        .keys()
+        .chain(bo.keys())
+        .filter(|k| ao.get(*k) != bo.get(*k))
+        .cloned()
+        .collect();
+    keys.sort();
+    keys.dedup();
+    keys
+}
+
+fn read_params(path: &Path) -> Result<Option<serde_json::Value>> {
+    match std::fs::read(path) {
+        Ok(b) => serde_json::from_slice(&b)
+            .map(Some)
+            .map_err(|e| Error::input(path, format!("unreadable parameters ({e})"))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(Error::io(path, e)),
+    }
+}
+
+/// Normalise a parameter object as it reads back from `params.json`.
+fn normalised(v: &serde_json::Value) -> serde_json::Value {
+    serde_json::from_str(&v.to_string()).unwrap_or(serde_json::Value::Null)
+}
+
+/// What `--resume` finds for an image-sequence `output` whose job has `params` and names its
+/// first frame `first_index`: a complete output of the same job, a staging folder with some
+/// complete frames of it, or nothing. Another job's output or staging folder is refused with a
+/// message naming the parameters that differ.
+pub fn resume_state(
+    output: &Path,
+    first_index: usize,
+    params: &serde_json::Value,
+) -> Result<ResumeState> {
+    let params = normalised(params);
+    if OutputFormat::from_path(output)?.is_video() {
+        return Err(Error::param(
+            "resume",
+            format!(
+                "{} is a video; only image-sequence outputs (a directory) can be resumed",
+                output.display()
+            ),
+        ));
+    }
+    let refuse = |what: &Path, found: &serde_json::Value, hint: &str| {
+        Error::input(
+            what,
+            format!(
+                "was made with other parameters (differing: {}); {hint}",
+                differing_keys(found, &params).join(", ")
+            ),
+        )
+    };
+    if output.is_dir() && std::fs::read_dir(output).is_ok_and(|mut d| d.next().is_some()) {
+        return match read_params(&output.join("params.json"))? {
+            Some(found) if found == params => Ok(ResumeState::Complete),
+            Some(found) => Err(refuse(output, &found, "remove it or choose another output")),
+            None => Err(Error::input(
+                output,
+                "already exists and has no params.json, so it cannot be the output of this job; remove it or choose another output",
+            )),
+        };
+    }
+    let stage = staging_path(output);
+    if !stage.is_dir() {
+        return Ok(ResumeState::Fresh);
+    }
+    match read_params(&stage.join("params.json"))? {
+        // Killed before its parameters were written: nothing worth keeping.
+        None => Ok(ResumeState::Fresh),
+        Some(found) if found != params => Err(refuse(
+            &stage,
+            &found,
+            "run without --resume to start over (the staging folder is then replaced)",
+        )),
+        Some(_) => {
+            let mut frames = 0;
+            while ["png", "tif"].iter().any(|ext| {
+                stage
+                    .join(format!("frame_{:06}.{ext}", first_index + frames))
+                    .is_file()
+            }) {
+                frames += 1;
+            }
+            Ok(ResumeState::Continue { frames })
+        }
+    }
 }
 
 /// Somewhere frames can be written, in order.
@@ -94,17 +245,26 @@ pub fn create_sink(path: &Path, opts: &SinkOptions) -> Result<Box<dyn FrameSink>
         }
     }
     Ok(match format {
-        OutputFormat::PngSequence | OutputFormat::TiffSequence => Box::new(ImageSeqSink {
-            stage: Staging::new(path, true)?,
-            tiff: format == OutputFormat::TiffSequence,
-            shape: None,
-            written: 0,
-            first: opts.first_index,
-            fps: opts.fps,
-        }),
-        OutputFormat::H264 | OutputFormat::Ffv1 => Box::new(VideoSink {
-            stage: Staging::new(path, false)?,
-            h264: format == OutputFormat::H264,
+        OutputFormat::PngSequence | OutputFormat::TiffSequence => {
+            let stage = Staging::open(path, true, opts.resume.is_some())?;
+            if let Some(p) = &opts.params {
+                let at = stage.path().join("params.json");
+                if !at.is_file() {
+                    write_json(&at, p)?;
+                }
+            }
+            Box::new(ImageSeqSink {
+                stage,
+                tiff: format == OutputFormat::TiffSequence,
+                shape: None,
+                written: opts.resume.unwrap_or(0),
+                first: opts.first_index,
+                fps: opts.fps,
+            })
+        }
+        OutputFormat::H264 | OutputFormat::Ffv1 | OutputFormat::Gif => Box::new(VideoSink {
+            stage: Staging::open(path, false, false)?,
+            format,
             muxer: muxer_for(path, format),
             fps: opts.fps.unwrap_or(DEFAULT_FPS),
             tools: Tools::default(),
@@ -120,25 +280,34 @@ fn muxer_for(path: &Path, format: OutputFormat) -> &'static str {
         (Some("mov"), _) => "mov",
         (Some("avi"), _) => "avi",
         (_, OutputFormat::H264) => "mp4",
+        (_, OutputFormat::Gif) => "gif",
         _ => "matroska",
     }
 }
 
-static STAGE_COUNTER: AtomicUsize = AtomicUsize::new(0);
-
-/// An output under construction at a temporary path next to its final one.
+/// An output under construction at `.NAME.partial` next to its final name.
 pub(crate) struct Staging {
     final_path: PathBuf,
     tmp: PathBuf,
     dir: bool,
     done: bool,
+    /// Keep the staging folder when dropped unfinished (resume).
+    keep: bool,
+    lock_path: PathBuf,
+    _lock: std::fs::File,
 }
 
 impl Staging {
-    /// Prepare to write `final_path` (a directory when `dir`). Refuses to replace a non-empty
-    /// directory or to swap a file for a directory or back; an existing file is replaced on
-    /// commit.
+    /// Prepare to write `final_path` (a directory when `dir`) from scratch.
     pub(crate) fn new(final_path: &Path, dir: bool) -> Result<Self> {
+        Self::open(final_path, dir, false)
+    }
+
+    /// Prepare to write `final_path`. Refuses to replace a non-empty directory or to swap a
+    /// file for a directory or back (an existing file is replaced on commit), and refuses while
+    /// another process stages the same output. With `resume` an existing staging folder is kept
+    /// (and kept on failure); without, a stale one (from a killed run) is replaced.
+    pub(crate) fn open(final_path: &Path, dir: bool, resume: bool) -> Result<Self> {
         let name = final_path
             .file_name()
             .ok_or_else(|| {
@@ -149,10 +318,7 @@ impl Staging {
             })?
             .to_string_lossy()
             .into_owned();
-        let parent = match final_path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
+        let parent = parent_of(final_path);
         if let Ok(meta) = std::fs::metadata(final_path) {
             let refuse = |why: &str| Err(Error::input(final_path, why.to_string()));
             match (meta.is_dir(), dir) {
@@ -179,17 +345,38 @@ impl Staging {
             }
         }
         std::fs::create_dir_all(&parent).map_err(|e| Error::io(&parent, e))?;
-        let n = STAGE_COUNTER.fetch_add(1, Ordering::Relaxed);
-        let tmp = parent.join(format!(".{name}.partial-{}-{n}", std::process::id()));
-        remove_path(&tmp);
-        if dir {
-            std::fs::create_dir(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        let lock_path = parent.join(format!(".{name}.lock"));
+        let lock = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&lock_path)
+            .map_err(|e| Error::io(&lock_path, e))?;
+        match lock.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                return Err(Error::input(
+                    final_path,
+                    "another process is writing this output right now; wait for it to finish or choose another output",
+                ))
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(Error::io(&lock_path, e)),
+        }
+        let tmp = staging_path(final_path);
+        if !(resume && dir && tmp.is_dir()) {
+            remove_path(&tmp);
+            if dir {
+                std::fs::create_dir(&tmp).map_err(|e| Error::io(&tmp, e))?;
+            }
         }
         Ok(Staging {
             final_path: final_path.to_path_buf(),
             tmp,
             dir,
             done: false,
+            keep: resume,
+            lock_path,
+            _lock: lock,
         })
     }
 
@@ -198,10 +385,10 @@ impl Staging {
         &self.tmp
     }
 
-    /// Move the temporary to the final name.
+    /// Move the staged output to the final name.
     pub(crate) fn commit(mut self) -> Result<PathBuf> {
         if self.dir && self.final_path.is_dir() {
-            // Checked empty in `new`; `remove_dir` fails (safely) if something appeared since.
+            // Checked empty in `open`; `remove_dir` fails (safely) if something appeared since.
             std::fs::remove_dir(&self.final_path).map_err(|e| Error::io(&self.final_path, e))?;
         }
         std::fs::rename(&self.tmp, &self.final_path).map_err(|e| Error::io(&self.final_path, e))?;
@@ -212,9 +399,11 @@ impl Staging {
 
 impl Drop for Staging {
     fn drop(&mut self) {
-        if !self.done {
+        if !self.done && !self.keep {
             remove_path(&self.tmp);
         }
+        // Still locked by us: nobody else can be using it.
+        let _ = std::fs::remove_file(&self.lock_path);
     }
 }
 
@@ -294,19 +483,23 @@ pub(crate) fn save_raw_u16(
 ) -> Result<()> {
     let (w, h) = (w as u32, h as u32);
     let bad = || Error::param("frame", "sample count does not match the frame size");
+    // Encoded in memory and written in one call, so every write error (a full disk included)
+    // is reported rather than lost in a buffered writer's flush on drop.
+    let mut bytes = std::io::Cursor::new(Vec::new());
     let res = if channels == 1 {
         ImageBuffer::<Luma<u16>, _>::from_raw(w, h, px)
             .ok_or_else(bad)?
-            .save_with_format(path, format)
+            .write_to(&mut bytes, format)
     } else {
         ImageBuffer::<Rgb<u16>, _>::from_raw(w, h, px)
             .ok_or_else(bad)?
-            .save_with_format(path, format)
+            .write_to(&mut bytes, format)
     };
     res.map_err(|e| match e {
         image::ImageError::IoError(io) => Error::io(path, io),
         other => Error::input(path, format!("cannot encode image: {other}")),
-    })
+    })?;
+    std::fs::write(path, bytes.into_inner()).map_err(|e| Error::io(path, e))
 }
 
 /// Write `{"fps": …}` (and anything else in `value`) as `meta.json` in `dir`.
@@ -333,11 +526,11 @@ impl FrameSink for ImageSeqSink {
         } else {
             ("png", ImageFormat::Png)
         };
-        let p = self
-            .stage
-            .path()
-            .join(format!("frame_{:06}.{ext}", self.first + self.written));
-        save_u16(&p, frame, fmt)?;
+        let name = format!("frame_{:06}.{ext}", self.first + self.written);
+        let part = self.stage.path().join(format!(".{name}.part"));
+        save_u16(&part, frame, fmt)?;
+        let p = self.stage.path().join(name);
+        std::fs::rename(&part, &p).map_err(|e| Error::io(&p, e))?;
         self.written += 1;
         Ok(())
     }
@@ -419,7 +612,7 @@ impl Drop for EncoderProc {
 
 struct VideoSink {
     stage: Staging,
-    h264: bool,
+    format: OutputFormat,
     muxer: &'static str,
     fps: f64,
     tools: Tools,
@@ -440,7 +633,17 @@ impl VideoSink {
         .arg("-framerate")
         .arg(format!("{}", self.fps))
         .args(["-i", "-"]);
-        if self.h264 {
+        if self.format == OutputFormat::Gif {
+            if channels == 1 {
+                cmd.args(["-pix_fmt", "gray"]);
+            } else {
+                cmd.args([
+                    "-filter_complex",
+                    "split[a][b];[a]palettegen=stats_mode=full[p];[b][p]paletteuse=dither=bayer",
+                ]);
+            }
+            cmd.args(["-c:v", "gif", "-loop", "0"]);
+        } else if self.format == OutputFormat::H264 {
             cmd.args([
                 "-vf",
                 "pad=ceil(iw/2)*2:ceil(ih/2)*2",

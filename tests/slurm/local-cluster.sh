@@ -169,6 +169,6 @@ grep -q "stitched 120 frames" "$T/stitch.log" || { say "stitching failed"; exit 
 "$BIN" magnify "$T/clip" -o "$T/single" "${opts[@]}" --temporal butterworth 2>/dev/null
 say "job array done; comparing the stitched output with a single run"
 PHASEMAG_SLURM_COMPARE="$T/out/magnified:$T/single" \
-    cargo test --release -q --test shard -- --ignored --exact slurm_job_array_equals_single_run --nocapture
+    cargo test --release -q --test suite -- --ignored --exact shard::slurm_job_array_equals_single_run --nocapture
 ok=1
 say "passed: a 3-task Slurm job array equals one run"

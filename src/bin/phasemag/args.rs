@@ -239,9 +239,13 @@ pub enum Command {
 pub struct MagnifyCmd {
     /// Input recording: image directory, .cih/.cihx, .cine or a video file.
     pub input: PathBuf,
-    /// Output: a directory (16-bit PNG frames), .mp4 (H.264) or .mkv (FFV1).
+    /// Output: a directory (16-bit PNG frames), .mp4 (H.264), .mkv (FFV1) or .gif.
     #[arg(short, long)]
     pub output: PathBuf,
+    /// Continue an interrupted run of this same command from its staging folder
+    /// (.NAME.partial) at the last complete frame; image-sequence outputs only.
+    #[arg(long)]
+    pub resume: bool,
     #[command(flatten)]
     pub args: MagnifyArgs,
     #[command(flatten)]

@@ -91,6 +91,7 @@ fn magnify(c: &MagnifyCmd) -> Result<()> {
     job.range = a.frames.clone();
     job.warmup = a.warmup;
     job.engine = a.engine.config();
+    job.resume = c.resume;
     let gpu = open_gpu(Default::default())?;
     let fps = a.temporal.fps;
     let lim = c.limits.limits();

@@ -1,13 +1,11 @@
 //! Phantom .cine: files written here in the documented layout read back exactly (annotations,
 //! bottom-up rows, 8/16-bit and packed 12-bit), and bad files are refused.
 
-mod video_common;
-
 use std::path::Path;
 
-use phasemag::video::cine::{CineSource, BI_PACKED};
+use crate::video_common::*;
+use phasemag::video::cine::{CineSource, BI_PACKED, BI_PACKED_12L};
 use phasemag::video::{open, FrameSource, Limits};
-use video_common::*;
 
 /// How to lay out a test cine.
 struct CineSpec<'a> {
@@ -15,7 +13,7 @@ struct CineSpec<'a> {
     height: usize,
     /// Top row first, `width · height` samples per frame.
     frames: &'a [Vec<u16>],
-    /// 8, 16, or 12 (packed).
+    /// 8, 16, 12 (packed, `BI_PACKED_12L`) or 10 (packed codes, `BI_PACKED`).
     bits: u32,
     real_bpp: u32,
     bottom_up: bool,
@@ -57,11 +55,16 @@ fn write_cine(path: &Path, s: &CineSpec) -> Vec<u64> {
     put32(
         &mut out,
         off_bih + 16,
-        if s.bits == 12 { BI_PACKED } else { 0 },
+        match s.bits {
+            12 => BI_PACKED_12L,
+            10 => BI_PACKED,
+            _ => 0,
+        },
     );
     let frame_bytes = match s.bits {
         8 => s.width * s.height,
         12 => s.width * s.height * 3 / 2,
+        10 => (s.width * s.height * 10).div_ceil(8),
         _ => s.width * s.height * 2,
     };
     put32(&mut out, off_bih + 20, frame_bytes as u32);
@@ -89,11 +92,29 @@ fn write_cine(path: &Path, s: &CineSpec) -> Vec<u64> {
         match s.bits {
             8 => out.extend(stored.iter().map(|&v| v as u8)),
             12 => out.extend(pack12(&stored)),
+            10 => out.extend(pack10(&stored)),
             _ => out.extend(stored.iter().flat_map(|v| v.to_le_bytes())),
         }
     }
     std::fs::write(path, out).unwrap();
     offsets
+}
+
+/// Phantom's 10-bit packing, written from its description: a big-endian bit stream of 10-bit
+/// codes (the first code in the top bits of the first byte), the last byte zero-padded.
+fn pack10(codes: &[u16]) -> Vec<u8> {
+    let mut bits: Vec<bool> = Vec::new();
+    for &c in codes {
+        assert!(c < 1024);
+        bits.extend((0..10).rev().map(|b| (c >> b) & 1 == 1));
+    }
+    bits.chunks(8)
+        .map(|byte| {
+            byte.iter()
+                .enumerate()
+                .fold(0u8, |acc, (i, &b)| acc | ((b as u8) << (7 - i)))
+        })
+        .collect()
 }
 
 fn random_frames(rng: &mut Rng, n: usize, len: usize, max: u64) -> Vec<Vec<u16>> {
@@ -256,12 +277,115 @@ fn cine_unsupported_bit_depth_is_refused() {
     std::fs::write(&path, &bytes).unwrap();
     let err = open(&path, &Limits::default()).err().unwrap();
     one_line_containing(&err, &["unsupported bit depth 12"]);
-    // Packed 10-bit is refused with a reason.
+}
+
+/// Issue 17.4: packed 10-bit frames read through Phantom's published 10 → 12-bit table. The
+/// expected values are entries of that table typed here from the Cine File Format document
+/// (not read from the reader's table), and the bytes are packed by `pack10` above.
+#[test]
+fn cine_packed_10_bit_reads_through_the_published_table() {
+    let table: [(u16, u16); 12] = [
+        (0, 2),
+        (1, 5),
+        (14, 17),
+        (64, 64),
+        (128, 125),
+        (256, 290),
+        (512, 998),
+        (768, 2267),
+        (1000, 3947),
+        (1014, 4064),
+        (1015, 4095),
+        (1023, 4095),
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("p10.cine");
+    // 6 × 2 = 12 pixels: three whole 5-byte groups; odd sizes below.
+    let codes: Vec<u16> = table.iter().map(|&(c, _)| c).collect();
+    let frames = vec![codes.clone(), codes.iter().rev().copied().collect()];
+    for bottom_up in [false, true] {
+        write_cine(
+            &path,
+            &CineSpec {
+                width: 6,
+                height: 2,
+                frames: &frames,
+                bits: 10,
+                real_bpp: 10,
+                bottom_up,
+                annotations: &[vec![], vec![1, 2, 3]],
+                fps: 1000,
+            },
+        );
+        let mut src = CineSource::open(&path, &Limits::default()).unwrap();
+        let info = src.info().clone();
+        assert_eq!((info.storage_bits, info.effective_bits), (10, 12));
+        assert!(
+            info.to_string().contains("10 stored (packed, log-encoded"),
+            "{info}"
+        );
+        let f = src.read_frame(0).unwrap();
+        let want: Vec<f32> = table.iter().map(|&(_, v)| v as f32 / 4095.0).collect();
+        assert_eq!(f.data, want, "bottom_up {bottom_up}");
+        let f = src.read_frame(1).unwrap();
+        let rev: Vec<f32> = want.iter().rev().copied().collect();
+        assert_eq!(f.data, rev);
+    }
+    // A pixel count that is not a multiple of four: the last byte is padded.
+    let odd: Vec<u16> = (0..15).map(|i| (i * 67) as u16).collect();
+    write_cine(
+        &path,
+        &CineSpec {
+            width: 5,
+            height: 3,
+            frames: std::slice::from_ref(&odd),
+            bits: 10,
+            real_bpp: 10,
+            bottom_up: false,
+            annotations: &[vec![]],
+            fps: 1000,
+        },
+    );
+    let f = CineSource::open(&path, &Limits::default())
+        .unwrap()
+        .read_frame(0)
+        .unwrap();
+    // Codes 0, 67, 134, … 938: check the endpoints against the table typed above.
+    assert_eq!(f.data[0], 2.0 / 4095.0);
+    assert_eq!(f.data.len(), 15);
+    assert!(
+        f.data.windows(2).all(|w| w[1] > w[0]),
+        "the table is increasing"
+    );
+}
+
+/// Older writers used `BI_PACKED` (256) for packed 12-bit: with a 12-bit-sized image and
+/// `RealBPP` 12 it still reads as 12-bit.
+#[test]
+fn cine_legacy_bi_packed_12_bit_still_reads() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("l.cine");
+    let frames = vec![(0..8u16).map(|v| v * 500).collect::<Vec<_>>()];
+    write_cine(
+        &path,
+        &CineSpec {
+            width: 4,
+            height: 2,
+            frames: &frames,
+            bits: 12,
+            real_bpp: 12,
+            bottom_up: false,
+            annotations: &[vec![]],
+            fps: 10,
+        },
+    );
+    let mut bytes = std::fs::read(&path).unwrap();
     bytes[44 + 16..44 + 20].copy_from_slice(&BI_PACKED.to_le_bytes());
-    bytes[84 + 896..84 + 900].copy_from_slice(&10u32.to_le_bytes());
     std::fs::write(&path, &bytes).unwrap();
-    let err = open(&path, &Limits::default()).err().unwrap();
-    one_line_containing(&err, &["packed 10-bit"]);
+    let mut src = CineSource::open(&path, &Limits::default()).unwrap();
+    assert_eq!(src.info().storage_bits, 12);
+    let want: Vec<f32> = frames[0].iter().map(|&v| v as f32 / 4095.0).collect();
+    assert_eq!(src.read_frame(0).unwrap().data, want);
 }
 
 #[test]

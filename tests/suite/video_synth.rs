@@ -1,16 +1,14 @@
 //! The Table 1 synthetic generator: exact area coverage checked by centroids, 8-bit
 //! quantisation, texture, noise, the magnified reference, and the in-memory source.
 
-mod video_common;
-
 use std::path::Path;
 
+use crate::video_common::*;
 use phasemag::video::synth::{
     render_frame, truth, write_synth, Direction, SynthParams, SynthSource, BACKGROUND, FOREGROUND,
     TEXTURE_TERMS,
 };
 use phasemag::video::{open, FrameSource, Limits};
-use video_common::*;
 
 /// Area-weighted centroid of the dark square, relative to the frame centre, from pixel values:
 /// weight = (bg − v) / (bg − fg), pixel (i, j) centred at (j + ½, i + ½).

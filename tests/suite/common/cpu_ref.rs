@@ -465,7 +465,7 @@ pub fn texture_spectrum_oriented(
             let f = fy.hypot(fx);
             let ang = fy.abs().atan2(fx.abs());
             // Drop self-conjugate Nyquist rows/cols of even sizes too (a shift there is not real).
-            let nyq = (h % 2 == 0 && r == 0) || (w % 2 == 0 && c == 0);
+            let nyq = (h.is_multiple_of(2) && r == 0) || (w.is_multiple_of(2) && c == 0);
             if f < f0 || f > f1 || nyq || (fy != 0.0 && ang > max_angle) {
                 s[r * w + c] = Complex64::new(0.0, 0.0);
             }

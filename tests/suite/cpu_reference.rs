@@ -1,7 +1,6 @@
 //! CPU f64 reference of the whole method: round trips and physics (issue 3 §Acceptance).
-mod common;
 
-use common::cpu_ref::*;
+use crate::common::cpu_ref::*;
 use phasemag::pyramid::{Depth, FilterBank, Pyramid, PyramidSpec};
 use phasemag::temporal::{ideal_bandpass, ideal_bandpass_kernel, Butterworth};
 use rustfft::num_complex::Complex64;

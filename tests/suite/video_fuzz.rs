@@ -1,7 +1,5 @@
 //! Random bytes fed to every header parser must give `Ok` or `Err`, never a panic.
 
-mod video_common;
-
 use std::path::Path;
 
 use phasemag::video::cine::parse_cine_header;
@@ -30,7 +28,7 @@ fn cine_prefix() -> Vec<u8> {
 }
 
 fn cih_prefix() -> String {
-    video_common::cih_text(8, 4, 2, 12, 1000.0, 3)
+    crate::video_common::cih_text(8, 4, 2, 12, 1000.0, 3)
 }
 
 const CIHX: &str = "<cih><imageDataInfo><resolution><width>8</width><height>4</height></resolution><colorInfo><type>Mono</type><bit>16</bit></colorInfo></imageDataInfo><frameInfo><totalFrame>3</totalFrame></frameInfo><recordInfo><recordRate>100</recordRate></recordInfo></cih>";

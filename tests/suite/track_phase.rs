@@ -1,15 +1,15 @@
 //! Phase-based tracking (GPU pyramid) on the exactly rendered synthetic square: sub-pixel
 //! peak-to-peak within 0.02 px of the truth and RMS error of the history ≤ 0.02 px.
 
-mod common;
-
 use phasemag::fft::FftEngine;
 use phasemag::track::phase::{PhaseOptions, PhaseTracker};
 use phasemag::track::{Roi, Tracker};
 use phasemag::video::synth::{render_frame, truth, Direction, SynthParams};
 
 fn check(direction: Direction, texture: bool) {
-    let Some(g) = common::gpu() else { return };
+    let Some(g) = crate::common::gpu() else {
+        return;
+    };
     let fft = FftEngine::new(g);
     let p = SynthParams {
         width: 250,
@@ -77,7 +77,9 @@ fn phase_tracker_textured() {
 fn real_beam_klt_and_phase_agree() {
     use phasemag::track::klt::{KltOptions, KltTracker};
     use phasemag::video::{open, FrameSource, Limits};
-    let Some(g) = common::gpu() else { return };
+    let Some(g) = crate::common::gpu() else {
+        return;
+    };
     let path = std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../shared/data/data_showcase.cih"
@@ -133,7 +135,9 @@ fn real_beam_klt_and_phase_agree() {
 /// to thousands of terms).
 #[test]
 fn phase_tracker_kernel_matches_cpu() {
-    let Some(g) = common::gpu() else { return };
+    let Some(g) = crate::common::gpu() else {
+        return;
+    };
     let fft = FftEngine::new(g);
     let p = SynthParams {
         width: 120,

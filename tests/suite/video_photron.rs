@@ -1,10 +1,8 @@
 //! Photron .cih/.cihx + .mraw reading: real files, 12-bit packed round trip, bad input.
 
-mod video_common;
-
+use crate::video_common::*;
 use phasemag::video::photron::{parse_cih, parse_cihx, PhotronSource};
 use phasemag::video::{open, probe, FrameSource, Limits};
-use video_common::*;
 
 #[test]
 fn data_showcase_cih_reads_exactly() {
@@ -246,4 +244,46 @@ fn missing_mraw_says_where_it_looked() {
         .err()
         .unwrap();
     one_line_containing(&err, &["looked for", "m.mraw"]);
+}
+
+/// Issue 17.3: monochrome FASTCAM models (e.g. Nova S16 "-M") write
+/// `<colorInfo><type>Raw</type>`; that is mono. Only a colour type or a named Bayer pattern is
+/// colour, and colour is refused with the pattern in the message.
+#[test]
+fn cihx_colour_type_raw_is_mono_and_bayer_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let header = std::fs::read(data_file("beam.cihx")).unwrap();
+    let mraw = data_file("beam.mraw");
+    let original = {
+        let mut s = PhotronSource::open(&data_file("beam.cihx"), &Limits::default()).unwrap();
+        s.read_frame(2).unwrap()
+    };
+    let with = |name: &str, from: &[u8], to: &[u8]| {
+        let p = dir.path().join(format!("{name}.cihx"));
+        let at = header.windows(from.len()).position(|w| w == from).unwrap();
+        let mut b = header[..at].to_vec();
+        b.extend_from_slice(to);
+        b.extend_from_slice(&header[at + from.len()..]);
+        std::fs::write(&p, b).unwrap();
+        std::fs::copy(&mraw, dir.path().join(format!("{name}.mraw"))).unwrap();
+        p
+    };
+    let raw = with("raw", b"<type>Mono</type>", b"<type>Raw</type>");
+    let h = parse_cihx(&raw, &std::fs::read(&raw).unwrap()).unwrap();
+    assert!(!h.colour, "{h:?}");
+    assert_eq!(h.colour_type.as_deref(), Some("Raw"));
+    let mut src = open(&raw, &Limits::default()).unwrap();
+    assert_eq!(src.info().channels, 1);
+    assert_eq!(src.read_frame(2).unwrap().data, original.data);
+
+    let bayer = with(
+        "bayer",
+        b"<type>Mono</type>",
+        b"<type>Raw</type><bayerPattern>RGGB</bayerPattern>",
+    );
+    let err = open(&bayer, &Limits::default()).err().unwrap();
+    one_line_containing(&err, &["Bayer RGGB", "mono"]);
+    let colour = with("colour", b"<type>Mono</type>", b"<type>Color</type>");
+    let err = open(&colour, &Limits::default()).err().unwrap();
+    one_line_containing(&err, &["colour", "\"Color\""]);
 }

@@ -1,8 +1,6 @@
 //! The CLI end to end on tiny inputs: synth → magnify → track, probe of a real file, and bad
 //! input (one clear line, non-zero exit, nothing left under the output name).
 
-mod common;
-
 use assert_cmd::Command;
 use std::path::Path;
 
@@ -39,7 +37,7 @@ fn synth(dir: &Path) {
 
 #[test]
 fn synth_magnify_track() {
-    if common::gpu().is_none() {
+    if crate::common::gpu().is_none() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -302,7 +300,7 @@ fn bound_and_bad_parameters() {
 
 #[test]
 fn colour_input_magnifies_luma_and_keeps_chroma() {
-    if common::gpu().is_none() {
+    if crate::common::gpu().is_none() {
         return;
     }
     use phasemag::magnify::colour::rgb_to_yiq;

@@ -1,15 +1,15 @@
 //! The shared WGSL math helpers on the adapter against f64 references: `carg` (the
 //! branch-free atan2 of shaders/common/complex.wgsl that the phase kernels use).
 
-mod common;
-
 use phasemag::gpu::{Access, Batch};
 use phasemag::shaders::{self, compose};
 
 #[test]
 fn carg_matches_f64_atan2() {
-    let Some(gpu) = common::gpu() else { return };
-    let mut rng = common::Rng::new(7);
+    let Some(gpu) = crate::common::gpu() else {
+        return;
+    };
+    let mut rng = crate::common::Rng::new(7);
     // Random angles and magnitudes over 40 decades, plus the axes, the octant boundaries, ±0
     // and values near the wrap at ±pi.
     let mut z: Vec<[f32; 2]> = (0..200_000)

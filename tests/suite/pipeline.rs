@@ -1,9 +1,7 @@
 //! The streaming engine: frames in flight on the GPU come back in order and equal the
 //! one-at-a-time results; reader and writer threads stop cleanly on the first error.
 
-mod common;
-
-use common::gpu;
+use crate::common::gpu;
 use phasemag::error::Error;
 use phasemag::fft::FftEngine;
 use phasemag::frame::Frame;

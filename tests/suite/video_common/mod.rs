@@ -49,7 +49,7 @@ impl Rng {
 
 /// Pack 12-bit samples two per three bytes (`p0 = b0 << 4 | b1 >> 4`, `p1 = (b1 & 0xF) << 8 | b2`).
 pub fn pack12(samples: &[u16]) -> Vec<u8> {
-    assert!(samples.len() % 2 == 0);
+    assert!(samples.len().is_multiple_of(2));
     let mut out = Vec::with_capacity(samples.len() / 2 * 3);
     for p in samples.chunks_exact(2) {
         let (a, b) = (p[0] & 0xFFF, p[1] & 0xFFF);

@@ -5,12 +5,9 @@
 //! not depend on the clip length. The suite runs 1,000 frames (checkpoint at 250);
 //! `make test-long` runs the 5,000 (checkpoint at 1,000).
 
-mod common;
-mod video_common;
-
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use common::gpu;
+use crate::common::gpu;
 use phasemag::fft::FftEngine;
 use phasemag::frame::Frame;
 use phasemag::magnify::driver::magnify_clip;
@@ -18,7 +15,7 @@ use phasemag::magnify::{Magnifier, MagnifyParams, Temporal};
 use phasemag::video::synth::{render_frame, SynthParams};
 
 fn rss_kib() -> u64 {
-    video_common::rss_kb().expect("VmRSS in /proc/self/status")
+    crate::video_common::rss_kb().expect("VmRSS in /proc/self/status")
 }
 
 fn stream(frames: usize, checkpoint: usize) {

@@ -2,8 +2,6 @@
 //! concatenate into the single run (Butterworth after settling within 1e-3 of full scale; the
 //! ideal filter exactly, since every shard's pass 1 sees the whole clip).
 
-mod common;
-
 use assert_cmd::Command;
 use phasemag::temporal::Butterworth;
 use std::path::Path;
@@ -21,7 +19,7 @@ fn frame(dir: &Path, t: usize) -> Vec<u16> {
 
 #[test]
 fn shards_concatenate_into_one_run() {
-    if common::gpu().is_none() {
+    if crate::common::gpu().is_none() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -153,7 +151,7 @@ fn slurm_job_array_equals_single_run() {
 /// `--max-state-mib`) gives the same 16-bit frames as those frames of the whole run.
 #[test]
 fn ideal_shard_in_several_passes_equals_whole_run() {
-    if common::gpu().is_none() {
+    if crate::common::gpu().is_none() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();

@@ -1,12 +1,10 @@
 //! `phasemag info`: JSON keys on a real adapter; a clear one-line error for an unmatched name.
 
-mod common;
-
 use assert_cmd::Command;
 
 #[test]
 fn info_json_has_keys() {
-    if common::gpu().is_none() {
+    if crate::common::gpu().is_none() {
         return;
     }
     let out = Command::cargo_bin("phasemag")

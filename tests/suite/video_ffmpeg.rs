@@ -1,17 +1,15 @@
 //! Video through ffmpeg: the real Tacoma clip checked against ffmpeg's own raw output, random
 //! access, writers (FFV1 lossless, H.264), and bad input.
 
-mod video_common;
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use crate::video_common::*;
 use phasemag::error::Error;
 use phasemag::frame::Frame;
 use phasemag::video::ffmpeg::{ColourMode, FfmpegSource, Tools, VideoOptions};
 use phasemag::video::writer::{create_sink, SinkOptions};
 use phasemag::video::{convert, open, probe, FrameSource, Limits};
-use video_common::*;
 
 /// All frames of `path` as 16-bit samples, decoded by ffmpeg itself.
 fn ffmpeg_raw(path: &Path, pix_fmt: &str) -> Vec<u16> {

@@ -1,13 +1,11 @@
 //! Tracking accuracy on exactly area-rendered squares with Table 1 motion (p2p 5.8 px, 5 Hz at
 //! 125 fps), and bad-input errors. Run with `--nocapture` to see the measured errors.
 
-mod synth;
-
+use crate::synth_frames::{errors, motion, Scene};
 use phasemag::frame::Frame;
 use phasemag::track::{
     track_all, CentroidOptions, CentroidTracker, KltOptions, KltTracker, Polarity, Roi, Tracker,
 };
-use synth::{errors, motion, Scene};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Axis {

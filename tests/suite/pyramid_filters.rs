@@ -121,7 +121,7 @@ fn crops_symmetric_friendly_and_hold_support() {
     let friendly = |n: usize| {
         let mut r = n;
         for p in [2, 3, 5, 7] {
-            while r % p == 0 {
+            while r.is_multiple_of(p) {
                 r /= p;
             }
         }

@@ -1,8 +1,6 @@
 //! The magnification plan: its traffic and dispatch model (no GPU), and the model against what
 //! a magnifier records when it encodes one frame (GPU).
 
-mod common;
-
 use phasemag::fft::{Execution, FftConfig, FftEngine};
 use phasemag::gpu::{AdapterClass, DeviceLimits};
 use phasemag::magnify::{
@@ -169,7 +167,9 @@ fn bluestein_sizes_are_padded_when_cheaper() {
 /// synthesis and analysis, a Bluestein size, f16 state.
 #[test]
 fn model_equals_encoded_frame() {
-    let Some(g) = common::gpu() else { return };
+    let Some(g) = crate::common::gpu() else {
+        return;
+    };
     let cpu = FftEngine::with_config(FftConfig::for_class(AdapterClass::Cpu));
     let wg = FftEngine::with_config(FftConfig::for_class(AdapterClass::Gpu));
     let rt = EngineConfig {
@@ -321,7 +321,9 @@ fn model_equals_encoded_frame() {
 /// reconstruction).
 #[test]
 fn full_hd_magnifies_on_the_test_device() {
-    let Some(g) = common::gpu() else { return };
+    let Some(g) = crate::common::gpu() else {
+        return;
+    };
     let fft = FftEngine::new(g);
     let (h, w) = (1080, 1920);
     let mut p = params(BW2);

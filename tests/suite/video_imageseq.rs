@@ -1,15 +1,13 @@
 //! Image-sequence reading, sequence writers and `convert`.
 
-mod video_common;
-
 use std::path::Path;
 
+use crate::video_common::*;
 use image::{ImageBuffer, Luma, Rgb, Rgba};
 use phasemag::frame::Frame;
 use phasemag::video::imageseq::natural_cmp;
 use phasemag::video::writer::{create_sink, OutputFormat, SinkOptions};
 use phasemag::video::{convert, open, FrameSource, Limits};
-use video_common::*;
 
 fn grey8(path: &Path, w: u32, h: u32, f: impl Fn(u32, u32) -> u8) {
     ImageBuffer::<Luma<u8>, _>::from_fn(w, h, |x, y| Luma([f(x, y)]))

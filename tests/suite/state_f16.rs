@@ -2,10 +2,8 @@
 //! measured against f32 state on a translating texture (PSNR of the magnified frames and the
 //! magnified motion), and the ideal filter refuses it.
 
-mod common;
-
-use common::cpu_ref;
-use common::gpu;
+use crate::common::cpu_ref;
+use crate::common::gpu;
 use phasemag::fft::FftEngine;
 use phasemag::magnify::{Magnifier, MagnifyParams, StatePrecision, Temporal};
 use phasemag::pyramid::{Pyramid, PyramidSpec};

@@ -4,10 +4,8 @@
 //! rounding gives 141-146 dB, the same as before the engine rewrite);
 //! magnified motion (1+α)·δ within 2 %.
 
-mod common;
-
-use common::cpu_ref::{self, Params, Temporal as CpuTemporal};
-use common::gpu;
+use crate::common::cpu_ref::{self, Params, Temporal as CpuTemporal};
+use crate::common::gpu;
 use phasemag::fft::{Execution, FftConfig, FftEngine};
 use phasemag::gpu::AdapterClass;
 use phasemag::magnify::{Dataflow, EngineConfig, Magnifier, MagnifyParams, Temporal};

@@ -1,13 +1,11 @@
 //! A reduced sweep end to end through the CLI (small frames, few α): every output exists and
 //! parses, and ψ, R² recomputed here from sweep.csv match fits.csv.
 
-mod common;
-
 use assert_cmd::Command;
 
 #[test]
 fn reduced_sweep_writes_a_consistent_report() {
-    if common::gpu().is_none() {
+    if crate::common::gpu().is_none() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -123,7 +121,7 @@ fn reduced_sweep_writes_a_consistent_report() {
 /// self-calibrated ψ is within 0.02 of the truth-based ψ.
 #[test]
 fn fidelity_study_over_banks_and_depths() {
-    if common::gpu().is_none() {
+    if crate::common::gpu().is_none() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
@@ -202,4 +200,36 @@ fn fidelity_study_over_banks_and_depths() {
     );
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(md.contains("Fidelity by pyramid") && md.contains("Self-calibration"));
+    // Issue 17.5: the phase tracker is a consistency check; "closest to faithful" and the
+    // findings are decided by independent trackers only, and the CSVs say which is which.
+    for r in &rows {
+        let want = if r[col("tracker")] == "phase" {
+            "consistency check"
+        } else {
+            "independent"
+        };
+        assert_eq!(r[col("role")], want);
+    }
+    let closest = md
+        .lines()
+        .find(|l| l.starts_with("Closest to faithful"))
+        .expect("a closest-to-faithful line");
+    assert!(
+        closest.contains("independent") && closest.contains("/ klt"),
+        "{closest}"
+    );
+    let findings = md
+        .split("## Findings")
+        .nth(1)
+        .and_then(|f| f.lines().skip(1).find(|l| !l.trim().is_empty()))
+        .unwrap();
+    assert!(
+        findings.contains("closest to faithful magnification is klt"),
+        "{findings}"
+    );
+    assert!(!findings.contains("-0 %"), "{findings}");
+    assert!(findings.contains("consistency"), "{findings}");
+    assert!(md.contains("| phase (consistency check) |"), "{md}");
+    let fits = std::fs::read_to_string(out.join("fits.csv")).unwrap();
+    assert!(fits.lines().next().unwrap().ends_with(",role"), "{fits}");
 }

@@ -1,9 +1,7 @@
 //! GPU FFT against rustfft in f64 on seeded random input.
 //! Tolerance: relative L2 ≤ 1e-5 for forward and inverse; round trip ≤ 1e-6.
 
-mod common;
-
-use common::{gpu, rel_l2, Rng};
+use crate::common::{gpu, rel_l2, Rng};
 use phasemag::fft::{Direction, Execution, FftEngine, Images, Strided};
 use phasemag::gpu::{Batch, Gpu, GpuBuffer};
 use rustfft::num_complex::Complex64;

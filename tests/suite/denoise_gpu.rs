@@ -2,9 +2,7 @@
 //! ROF solved in f64 until its relative duality gap (a certificate: energy − optimum ≤ gap) is
 //! ≤ 1e-8, which is stronger than a 1e-8 relative energy change.
 
-mod common;
-
-use common::{gpu, Rng};
+use crate::common::{gpu, Rng};
 use phasemag::denoise::{denoise_image, Denoise, DenoiseReport, Denoiser, TvdParams, WienerParams};
 use phasemag::gpu::Gpu;
 use phasemag::Error;

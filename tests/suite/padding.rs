@@ -8,10 +8,8 @@
 //!   of the interior's; without padding the wrap-around seam costs more (shown, so the check
 //!   can fail).
 
-mod common;
-
-use common::cpu_ref::{self, Params, Temporal as CpuTemporal};
-use common::gpu;
+use crate::common::cpu_ref::{self, Params, Temporal as CpuTemporal};
+use crate::common::gpu;
 use phasemag::fft::FftEngine;
 use phasemag::magnify::{Magnifier, MagnifyParams, Temporal};
 use phasemag::pyramid::{Depth, FilterBank, Pad, PadMode, Pyramid, PyramidSpec};

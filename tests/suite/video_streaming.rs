@@ -1,10 +1,8 @@
 //! Streaming: a 20 000-frame MRAW read end to end with bounded resident memory.
 //! (Alone in its own test binary so no other test disturbs the RSS figures.)
 
-mod video_common;
-
+use crate::video_common::*;
 use phasemag::video::{open, FrameSource, Limits};
-use video_common::*;
 
 #[test]
 fn long_mraw_streams_with_bounded_memory() {
