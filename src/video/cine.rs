@@ -12,7 +12,8 @@
 //!   256 = `BI_PACKED`: 10-bit packed, 1024 = `BI_PACKED_12L`: 12-bit packed), `biSizeImage`
 //!   u32 @20.
 //! * `SETUP` at `OffSetup`: `FrameRate16` u16 @0, mark `"ST"` u16 @140, `Length` u16 @142,
-//!   `CameraVersion` u32 @792, `FrameRate` u32 @768 (frames per second), `RealBPP` u32 @896
+//!   `CameraVersion` u32 @792, `FrameRate` u32 @768 (frames per second), `CFA` u32 @808
+//!   (colour filter array, named when raw colour frames are refused), `RealBPP` u32 @896
 //!   (real bit depth of the sensor data).
 //! * At `OffImageOffsets`, `ImageCount` u64 offsets, one per frame. Each frame starts with an
 //!   annotation block whose first u32 is the block size `A` (≥ 8) and whose last u32 is the
@@ -55,6 +56,9 @@ pub const SETUP_MARK_OFFSET: usize = 140;
 pub const SETUP_CAMERA_VERSION_OFFSET: usize = 792;
 /// SETUP offset of `FrameRate` (u32, frames per second).
 pub const SETUP_FRAME_RATE_OFFSET: usize = 768;
+/// SETUP offset of `CFA` (u32): the sensor's colour filter array (0 grey, 1 VRI, 2 VRIV6,
+/// 3 Bayer GB/RG, 4 Bayer flipped RG/GB).
+pub const SETUP_CFA_OFFSET: usize = 808;
 /// SETUP offset of `RealBPP` (u32, bits).
 pub const SETUP_REAL_BPP_OFFSET: usize = 896;
 /// Bytes of SETUP this reader needs.
@@ -132,9 +136,26 @@ fn parse_cine_header_in(
         ));
     }
     let compression = r16(4);
+    if compression == 2 {
+        // Uninterpolated colour-filter-array frames: name the pattern (SETUP `CFA`).
+        let cfa = (r32(28) as usize)
+            .checked_add(SETUP_CFA_OFFSET)
+            .and_then(|o| u32_at(data, o))
+            .unwrap_or(0);
+        let pattern = match cfa & 0x00FF_FFFF {
+            1 => "Bayer GBRG/RGGB (VRI)",
+            2 => "Bayer BGGR/GRBG (VRIV6)",
+            3 => "Bayer GBRG",
+            4 => "Bayer RGGB",
+            _ => "colour filter array",
+        };
+        return Err(bad(format!(
+            "raw colour ({pattern}) cine frames are not read (no demosaicing); export the cine from PCC as mono or as a TIFF sequence"
+        )));
+    }
     if compression != 0 {
         return Err(bad(format!(
-            "compression {compression} (JPEG or raw colour-filter-array frames) is not supported; export the cine as uncompressed mono"
+            "compression {compression} (JPEG) is not supported; export the cine as uncompressed mono"
         )));
     }
     let image_count = r32(20) as usize;

@@ -279,6 +279,19 @@ fn cine_unsupported_bit_depth_is_refused() {
     one_line_containing(&err, &["unsupported bit depth 12"]);
 }
 
+/// Raw colour (Bayer) cines are refused naming the pattern from SETUP's `CFA`.
+#[test]
+fn cine_raw_bayer_is_refused_naming_the_pattern() {
+    let dir = tempfile::tempdir().unwrap();
+    let (path, _) = small_valid(dir.path());
+    let mut bytes = std::fs::read(&path).unwrap();
+    bytes[4..6].copy_from_slice(&2u16.to_le_bytes()); // uninterpolated CFA frames
+    bytes[84 + 808..84 + 812].copy_from_slice(&4u32.to_le_bytes());
+    std::fs::write(&path, &bytes).unwrap();
+    let err = open(&path, &Limits::default()).err().unwrap();
+    one_line_containing(&err, &["Bayer RGGB", "mono"]);
+}
+
 /// Issue 17.4: packed 10-bit frames read through Phantom's published 10 → 12-bit table. The
 /// expected values are entries of that table typed here from the Cine File Format document
 /// (not read from the reader's table), and the bytes are packed by `pack10` above.
