@@ -7,7 +7,7 @@ CARGO ?= cargo
 export XDG_RUNTIME_DIR ?= /tmp/phasemag-xdg
 BIN := target/release/phasemag
 
-.PHONY: demo demo-real test test-slurm test-long setup setup-tools gpu-driver build bench
+.PHONY: demo demo-real test test-slurm test-long test-python setup setup-tools gpu-driver build bench
 
 # The built-in Table 1 study, sized to finish on a 2-core machine with the software driver
 # (lavapipe) in under 15 minutes; the report says what was reduced. On a real GPU, try
@@ -27,10 +27,14 @@ gpu-driver: build
 	  $(BIN) info >/dev/null || { echo "phasemag: still no GPU adapter after installing lavapipe" >&2; exit 1; }; \
 	fi
 
-# ffmpeg reads and writes video files (tests use it on ../shared/data/tacoma_bridge.mp4).
+# ffmpeg reads and writes video files (tests use it on ../shared/data/tacoma_bridge.mp4);
+# the Python package is tested in a venv (Debian's python3 needs python3-venv for that).
 setup-tools:
 	@if ! command -v ffmpeg >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1; then \
 	  apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y ffmpeg; \
+	fi
+	@if ! python3 -c 'import ensurepip, venv' >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1; then \
+	  apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y python3-venv python3-pip; \
 	fi
 
 setup: gpu-driver setup-tools
@@ -56,17 +60,28 @@ MEMORY_TESTS := long_stream:: video_streaming::
 test: setup
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --release --all-targets -- -D warnings
+	$(CARGO) clippy --release -p phasemag-python -- -D warnings
 	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release -- $(addprefix --skip ,$(MEMORY_TESTS))
 	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release --test suite -- $(MEMORY_TESTS) --test-threads=1
 	$(CARGO) run --release --example magnify
 	$(CARGO) run --release --example track
 	$(MAKE) test-slurm
+	$(MAKE) test-python
 	$(CARGO) bench --no-run
 
 # A live one-node Slurm cluster on this machine (installs slurm-wlm and munge; needs root) runs
 # docs/phasemag-array.sbatch as a 3-task job array; the stitched result must equal one run.
 test-slurm: setup
 	bash tests/slurm/local-cluster.sh
+
+# The Python package (python/): built into a venv under target/ (sharing the Cargo target
+# directory) and tested with pytest against the CLI, pyidi interop included.
+PYVENV := $(abspath target/venv)
+test-python: setup
+	@test -x $(PYVENV)/bin/python || python3 -m venv $(PYVENV)
+	$(PYVENV)/bin/pip install -q --disable-pip-version-check 'maturin>=1.16,<2' pytest numpy 'pyidi==1.4.0'
+	cd python && VIRTUAL_ENV=$(PYVENV) PATH=$(PYVENV)/bin:$$PATH maturin develop --release -q
+	PHASEMAG_BIN=$(abspath $(BIN)) PHASEMAG_REQUIRE_GPU=1 $(PYVENV)/bin/pytest -q python/tests
 
 bench: setup
 	$(CARGO) bench

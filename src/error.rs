@@ -65,6 +65,10 @@ pub enum Error {
         /// The file being written.
         path: PathBuf,
     },
+    /// The caller asked the work to stop (an interrupt from the Python package's Ctrl-C, or a
+    /// caller's own cancellation through a frame reader).
+    #[error("interrupted")]
+    Cancelled,
     /// A request the library does not support (a format variant, a feature the adapter lacks).
     #[error("unsupported: {0}")]
     Unsupported(String),

@@ -1,0 +1,200 @@
+"""The Python package against the CLI on the same inputs, and its errors.
+
+PHASEMAG_BIN names the CLI (make test sets it); ../shared/data holds the real recordings.
+"""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import phasemag
+
+ROOT = Path(__file__).resolve().parents[2]
+BIN = os.environ.get("PHASEMAG_BIN", str(ROOT / "target" / "release" / "phasemag"))
+DATA = ROOT.parent / "shared" / "data"
+
+
+def cli(*args):
+    r = subprocess.run([BIN, *map(str, args)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return r
+
+
+@pytest.fixture(scope="module")
+def clip(tmp_path_factory):
+    """A small Table 1-like clip (64×48, 40 frames at 25 fps, 5 Hz) as 16-bit PNGs."""
+    d = tmp_path_factory.mktemp("clip") / "in"
+    cli("synth", d, "--width", 64, "--height", 48, "--box", 16, "--p2p", 1, "--frames", 40,
+        "--fps", 25, "--freq", 5, "--noise", 0.01)
+    return d
+
+
+def frames_of(path):
+    rec = phasemag.open(path)
+    return np.stack(list(rec))
+
+
+def test_info_and_bound():
+    i = phasemag.info()
+    assert i["adapter"] and i["max_storage_buffer_binding_size"] > 0
+    b = phasemag.bound(wavelength=40, p2p=2)
+    want = json.loads(cli("bound", "--wavelength", 40, "--p2p", 2, "--json").stdout)
+    assert b == want
+
+
+def test_open_real_photron_recording_reads_exactly():
+    rec = phasemag.open(DATA / "data_showcase.cih")
+    assert (len(rec), rec.fps, rec.shape, rec.bits) == (75, 150.0, (40, 640), 8)
+    raw = np.fromfile(DATA / "data_showcase.mraw", dtype=np.uint8).reshape(75, 40, 640)
+    for k in (0, 37, 74, -1):
+        np.testing.assert_array_equal(rec[k], raw[k].astype(np.float32) / 255)
+    assert rec.info["camera"].startswith("FASTCAM")
+    with pytest.raises(IndexError):
+        rec[75]
+
+
+@pytest.mark.parametrize("temporal", ["ideal", "butterworth"])
+def test_magnify_equals_the_cli(clip, tmp_path, temporal):
+    out = tmp_path / "cli"
+    cli("magnify", clip, "-o", out, "--alpha", 8, "--band", "4,6", "--temporal", temporal,
+        "--pyramid", "octave")
+    want = frames_of(out)
+    got = phasemag.magnify(frames_of(clip), alpha=8, band=(4, 6), fps=25, temporal=temporal,
+                           pyramid="octave")
+    assert got.dtype == np.float32 and got.shape == want.shape == (40, 48, 64)
+    assert np.abs(got - want).max() <= 1e-5
+    # A recording gives its own frame rate; uint16 input is the same clip.
+    got2 = phasemag.magnify(phasemag.open(clip), alpha=8, band=(4, 6), temporal=temporal,
+                            pyramid="octave")
+    np.testing.assert_array_equal(got, got2)
+    u16 = np.round(frames_of(clip) * 65535).astype(np.uint16)
+    got3 = phasemag.magnify(u16, alpha=8, band=(4, 6), fps=25, temporal=temporal, pyramid="octave")
+    assert np.abs(got3 - got).max() <= 1e-6
+
+
+def test_magnifier_streams_what_magnify_computes(clip):
+    frames = frames_of(clip)
+    whole = phasemag.magnify(frames, alpha=8, band=(4, 6), fps=25, temporal="butterworth")
+    m = phasemag.Magnifier(alpha=8, band=(4, 6), fps=25)
+    out = []
+    ready_counts = []
+    for f in frames:
+        r = m.push(f)
+        ready_counts.append(len(r))
+        out.extend(r)
+    out.extend(m.flush())
+    assert 0 in ready_counts  # frames are in flight
+    assert np.abs(np.stack(out) - whole).max() <= 1e-6
+    with pytest.raises(ValueError, match="ideal filter needs the whole clip"):
+        phasemag.Magnifier(alpha=8, band=(4, 6), fps=25, temporal="ideal")
+
+
+def test_colour_frames(clip):
+    grey = frames_of(clip)
+    rgb = np.ascontiguousarray(np.stack([grey, grey * 0.5, grey * 0.25], axis=-1))
+    out = phasemag.magnify(rgb, alpha=5, band=(4, 6), fps=25)
+    assert out.shape == rgb.shape
+
+
+@pytest.mark.parametrize("method", ["phase", "klt", "centroid"])
+def test_track_equals_the_cli(clip, tmp_path, method):
+    csv = tmp_path / "t.csv"
+    cli("track", clip, "--method", method, "--roi", "8,8,48,32", "-o", csv)
+    want = np.genfromtxt(csv, delimiter=",", names=True)
+    got = phasemag.track(frames_of(clip), method=method, roi=(8, 8, 48, 32))
+    assert got.shape == (40, 2)
+    assert np.abs(got[:, 0] - want["dx_px"]).max() <= 1e-6
+    assert np.abs(got[:, 1] - want["dy_px"]).max() <= 1e-6
+
+
+def test_denoise_equals_the_cli(clip, tmp_path):
+    out = tmp_path / "d"
+    cli("denoise", clip, "-o", out, "--method", "wiener", "--window", "5,5")
+    want = frames_of(out)
+    got = np.clip(phasemag.denoise(frames_of(clip), method="wiener", window=(5, 5)), 0, 1)
+    assert np.abs(got - want).max() <= 1e-5
+
+
+def test_sweep_returns_its_tables(tmp_path):
+    r = phasemag.sweep(tmp_path / "rep", scale=0.2, frames=25, alphas="0,3", denoise="none",
+                       trackers="centroid,phase", pyramid="octave")
+    assert Path(r["report"], "report.md").is_file()
+    assert sorted(r["sweep"]["alpha"]) == [0, 0, 3, 3]
+    assert set(r["fits"]["role"]) == {"independent", "consistency check"}
+
+
+def test_errors_are_python_exceptions(clip):
+    f = frames_of(clip)
+    with pytest.raises(ValueError, match="invalid frames"):
+        phasemag.magnify(f.astype(np.int64), alpha=2, band=(4, 6), fps=25)
+    with pytest.raises(ValueError, match="invalid frames"):
+        phasemag.magnify(f[0], alpha=2, band=(4, 6), fps=25)
+    with pytest.raises(ValueError, match="band"):
+        phasemag.magnify(f, alpha=2, band=(4, 20), fps=25)
+    with pytest.raises(ValueError, match="fps"):
+        phasemag.magnify(f, alpha=2, band=(4, 6))
+    with pytest.raises(OSError, match="no-such"):
+        phasemag.open("/no-such/recording.cih")
+    with pytest.raises(ValueError, match="temporal"):
+        phasemag.magnify(f, alpha=2, band=(4, 6), fps=25, temporal="median")
+    # A recording stays usable after a call on it failed.
+    rec = phasemag.open(clip)
+    with pytest.raises(ValueError, match="band"):
+        phasemag.magnify(rec, alpha=2, band=(4, 20))
+    assert rec[3].shape == (48, 64)
+
+
+def test_memmap_streams_through_the_magnifier(tmp_path):
+    """A memory-mapped 2,000-frame clip read through Magnifier: anonymous memory stays flat
+    (RssAnon at the last frame within 1.15× of frame 500)."""
+    n, h, w = 2000, 48, 48
+    mm = np.lib.format.open_memmap(tmp_path / "clip.npy", mode="w+", dtype=np.uint8, shape=(n, h, w))
+    yy, xx = np.mgrid[0:h, 0:w]
+    for t in range(n):
+        mm[t] = np.where((np.abs(xx - 24 - np.sin(t / 5)) < 8) & (np.abs(yy - 24) < 8), 40, 200)
+    mm.flush()
+    clip = np.load(tmp_path / "clip.npy", mmap_mode="r")
+
+    def rss_anon():
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("RssAnon:"):
+                return int(line.split()[1])
+        return 0
+
+    m = phasemag.Magnifier(alpha=5, band=(4, 6), fps=50)
+    at = {}
+    for t in range(n):
+        m.push(clip[t])
+        if t in (500, n - 1):
+            at[t] = rss_anon()
+    m.flush()
+    assert at[n - 1] <= 1.15 * at[500], at
+
+
+def test_sigint_during_magnify_raises_keyboard_interrupt(tmp_path):
+    code = (
+        "import numpy as np, phasemag, sys\n"
+        "f = np.random.default_rng(0).random((400, 128, 128), dtype=np.float32)\n"
+        "print('started', flush=True)\n"
+        "try:\n"
+        "    phasemag.magnify(f, alpha=5, band=(4, 6), fps=25, temporal='butterworth')\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', flush=True); sys.exit(3)\n"
+        "print('finished', flush=True)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "started"
+    time.sleep(3.0)
+    sent = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=30)
+    waited = time.monotonic() - sent
+    assert p.returncode == 3 and "interrupted" in out, (p.returncode, out)
+    assert waited <= 2.0, waited
