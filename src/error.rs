@@ -93,7 +93,11 @@ impl Error {
 
     /// I/O failure on `path` (a full file system becomes [`Error::NoSpace`]).
     pub fn io(path: impl AsRef<Path>, source: std::io::Error) -> Self {
-        if source.kind() == std::io::ErrorKind::StorageFull || source.raw_os_error() == Some(28) {
+        // ENOSPC (28) and, for a full quota, EDQUOT (122 on Linux).
+        if source.kind() == std::io::ErrorKind::StorageFull
+            || source.kind() == std::io::ErrorKind::QuotaExceeded
+            || matches!(source.raw_os_error(), Some(28) | Some(122))
+        {
             return Error::NoSpace {
                 path: path.as_ref().to_path_buf(),
             };

@@ -17,6 +17,13 @@ pub trait Observer: Sync {
     fn message(&self, line: &str) {
         let _ = line;
     }
+
+    /// `true` asks long work to stop: it returns [`crate::Error::Cancelled`] at its next frame
+    /// (the α-sweep study checks between frames; `magnify_frames` callers stop through their
+    /// frame reader). Default: never.
+    fn cancelled(&self) -> bool {
+        false
+    }
 }
 
 /// Reports nothing.

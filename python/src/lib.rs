@@ -76,6 +76,15 @@ fn interruptible<T: Send>(
     }
 }
 
+/// An observer that asks the library to stop when the flag is set.
+struct Cancel<'a>(&'a AtomicBool);
+
+impl phasemag::observe::Observer for Cancel<'_> {
+    fn cancelled(&self) -> bool {
+        self.0.load(Ordering::Relaxed)
+    }
+}
+
 fn check(cancel: &AtomicBool) -> phasemag::Result<()> {
     if cancel.load(Ordering::Relaxed) {
         Err(Error::Cancelled)
@@ -607,19 +616,20 @@ impl Magnifier {
         }
         let t = self.t;
         let mut ready = Vec::new();
-        {
+        let full = self.inner.as_ref().expect("magnifier").in_flight()
+            >= phasemag::magnify::FRAMES_IN_FLIGHT;
+        if full {
+            // The oldest frame first, with its own chroma, before anything else can fail.
             let m = self.inner.as_mut().expect("magnifier");
-            if m.in_flight() >= phasemag::magnify::FRAMES_IN_FLIGHT {
-                ready.push(py.detach(|| m.collect(g)).map_err(py_err)?);
-            }
-            py.detach(|| m.submit(g, t, &luma)).map_err(py_err)?;
+            let outs = py.detach(|| m.collect(g)).map_err(py_err);
+            let chroma = self.chroma.pop_front().flatten();
+            ready.push(self.finish_frame(py, outs?, chroma)?);
         }
+        let m = self.inner.as_mut().expect("magnifier");
+        py.detach(|| m.submit(g, t, &luma)).map_err(py_err)?;
         self.chroma.push_back(iq);
         self.t += 1;
-        ready
-            .into_iter()
-            .map(|outs| self.finish_frame(py, outs))
-            .collect()
+        Ok(ready)
     }
 
     /// The frames still in flight.
@@ -627,8 +637,12 @@ impl Magnifier {
         let g = gpu()?;
         let mut out = Vec::new();
         while let Some(m) = self.inner.as_mut() {
-            match py.detach(|| m.flush(g)).map_err(py_err)? {
-                Some(outs) => out.push(self.finish_frame(py, outs)?),
+            let r = py.detach(|| m.flush(g)).map_err(py_err);
+            match r? {
+                Some(outs) => {
+                    let chroma = self.chroma.pop_front().flatten();
+                    out.push(self.finish_frame(py, outs, chroma)?)
+                }
                 None => break,
             }
         }
@@ -638,13 +652,13 @@ impl Magnifier {
 
 impl Magnifier {
     fn finish_frame<'py>(
-        &mut self,
+        &self,
         py: Python<'py>,
         outs: Vec<Vec<f32>>,
+        iq: Option<(Vec<f32>, Vec<f32>)>,
     ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
         let (h, w, c) = self.shape.expect("shape");
         let y = outs.into_iter().next().unwrap_or_default();
-        let iq = self.chroma.pop_front().flatten();
         let data: Vec<f32> = match iq {
             Some((i, q)) => yiq_to_rgb(&y, &i, &q),
             None => y,
@@ -937,8 +951,8 @@ fn sweep(
         mm_per_px,
     };
     let g = gpu()?;
-    interruptible(py, |_| {
-        study::run_study(g, &config, &output, &phasemag::observe::Quiet).map(|o| o.report)
+    interruptible(py, |cancel| {
+        study::run_study(g, &config, &output, &Cancel(cancel)).map(|o| o.report)
     })
     .map(|report| {
         report

@@ -198,3 +198,25 @@ def test_sigint_during_magnify_raises_keyboard_interrupt(tmp_path):
     waited = time.monotonic() - sent
     assert p.returncode == 3 and "interrupted" in out, (p.returncode, out)
     assert waited <= 2.0, waited
+
+
+def test_sigint_during_sweep_raises_keyboard_interrupt(tmp_path):
+    code = (
+        "import phasemag, sys\n"
+        "print('started', flush=True)\n"
+        "try:\n"
+        f"    phasemag.sweep({str(tmp_path / 'rep')!r}, scale=0.3, frames=50, alphas='0:12:1', denoise='none,wiener')\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', flush=True); sys.exit(3)\n"
+        "print('finished', flush=True)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "started"
+    time.sleep(4.0)
+    sent = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    out, _ = p.communicate(timeout=60)
+    waited = time.monotonic() - sent
+    assert p.returncode == 3 and "interrupted" in out, (p.returncode, out)
+    assert waited <= 2.0, waited
+    assert not (tmp_path / "rep" / "report.md").exists()

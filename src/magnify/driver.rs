@@ -216,11 +216,17 @@ pub fn magnify_recording(
     let range = job.range.clone().unwrap_or(0..info.frames);
     let params = job_params(input, &info, &job, &range)?;
     let video = crate::video::writer::OutputFormat::from_path(output)?.is_video();
-    let mut resume = None;
-    if job.resume {
-        use crate::video::writer::{resume_state, ResumeState};
-        match resume_state(output, range.start, &params)? {
-            ResumeState::Complete => {
+    let sink_opts = crate::video::writer::SinkOptions {
+        format: None,
+        fps: Some(job.params.fps),
+        first_index: range.start,
+        params: (!video).then(|| params.clone()),
+        resume: job.resume,
+    };
+    let (mut sink, done) = if job.resume {
+        use crate::video::writer::{create_resumable_sink, Resumable};
+        match create_resumable_sink(output, &sink_opts)? {
+            Resumable::Complete => {
                 observer.message(&format!(
                     "{} is already complete with these parameters; nothing to do",
                     output.display()
@@ -235,28 +241,19 @@ pub fn magnify_recording(
                     times: MagnifyTimes::default(),
                 });
             }
-            ResumeState::Continue { frames } => resume = Some(frames),
-            ResumeState::Fresh => resume = Some(0),
+            Resumable::Sink { sink, done } => (sink, done),
         }
-    }
-    let mut sink = crate::video::writer::create_sink(
-        output,
-        &crate::video::writer::SinkOptions {
-            format: None,
-            fps: Some(job.params.fps),
-            first_index: range.start,
-            params: (!video).then(|| params.clone()),
-            resume,
-        },
-    )?;
-    let done = resume.unwrap_or(0);
+    } else {
+        (crate::video::writer::create_sink(output, &sink_opts)?, 0)
+    };
     let start = range.start + done;
     let mut times = MagnifyTimes::default();
     if start < range.end {
         if done > 0 {
             // Continue where the staged frames end. Butterworth: restart its state a settling
-            // time (to 1e-6 of the impulse response's peak) before that frame, or from frame 0;
-            // the ideal filter's shards are exact.
+            // time (to 1e-6 of the impulse response's peak) before that frame, or where the
+            // interrupted run started its filter when that is nearer (frame 0, or a shard's
+            // warm-up start); the ideal filter's shards are exact.
             let warmup = match &job.params.temporal {
                 crate::magnify::Temporal::Butterworth { order } => {
                     let b = crate::temporal::butterworth::Butterworth::bandpass(
@@ -266,7 +263,8 @@ pub fn magnify_recording(
                         job.params.band.1,
                     )?;
                     let settle = (b.settling_time(1e-6) * job.params.fps).ceil() as usize;
-                    start.min(settle.max(job.warmup))
+                    let first = range.start - job.warmup.min(range.start);
+                    start - first.max(start.saturating_sub(settle))
                 }
                 crate::magnify::Temporal::Ideal => 0,
             };

@@ -306,6 +306,9 @@ pub fn run_sweep(
     let (mut rx, mut ry) = (Vec::new(), Vec::new());
     let pb = Progress::new(observer, "δ' (phase)", frames as u64);
     for t in 0..frames {
+        if observer.cancelled() {
+            return Err(crate::Error::Cancelled);
+        }
         let d = raw_phase.track(&source.read_frame(t)?)?;
         rx.push(d.dx);
         ry.push(d.dy);
@@ -474,6 +477,9 @@ fn run_variant(
     if mag.needs_analysis() {
         let pb = Progress::new(observer, "analysing", frames as u64);
         for t in 0..frames {
+            if observer.cancelled() {
+                return Err(crate::Error::Cancelled);
+            }
             mag.analyse(gpu, t, &source.read_frame(t)?.luma())?;
             pb.inc();
         }
@@ -518,6 +524,9 @@ fn run_variant(
     let mut peak_frames = vec![Vec::new(); na];
     let pb = Progress::new(observer, "sweeping", frames as u64);
     for t in 0..frames {
+        if observer.cancelled() {
+            return Err(crate::Error::Cancelled);
+        }
         let f = source.read_frame(t)?;
         let t1 = Instant::now();
         let outs = mag.push(gpu, t, &f.luma())?;
@@ -531,6 +540,10 @@ fn run_variant(
             }
             let raw = Frame::grey(w, h, out);
             for (di, bd) in bound_denoisers.iter().enumerate() {
+                // Enhancement and tracking of every α take most of a frame's time.
+                if observer.cancelled() {
+                    return Err(crate::Error::Cancelled);
+                }
                 let t2 = Instant::now();
                 let frame = match bd {
                     None => raw.clone(),

@@ -88,25 +88,23 @@ pub struct SinkOptions {
     pub first_index: usize,
     /// Image sequences: the job's parameters, written as `params.json` beside the frames.
     pub params: Option<serde_json::Value>,
-    /// Image sequences: continue the staging folder's first `frames` frames
-    /// (from [`resume_state`]) and keep the staging folder if the run fails.
-    pub resume: Option<usize>,
+    /// Image sequences: keep the staging folder if the run fails (so a later
+    /// [`create_resumable_sink`] continues it).
+    pub resume: bool,
 }
 
-/// What an image-sequence output holds for a job with the given parameters.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ResumeState {
-    /// Nothing staged: start from the first frame.
-    Fresh,
-    /// The staging folder holds this many complete frames of the same job.
-    Continue {
-        /// Complete frames from the first.
-        frames: usize,
-    },
-    /// The output is complete and was made with the same parameters.
+/// What [`create_resumable_sink`] found.
+pub enum Resumable {
+    /// The output is complete and was made with the same parameters: nothing to do.
     Complete,
+    /// A sink that continues after the `done` complete frames already staged (0: none).
+    Sink {
+        /// The sink; its next frame is number `first_index + done`.
+        sink: Box<dyn FrameSink>,
+        /// Complete frames already staged.
+        done: usize,
+    },
 }
-
 /// The staging path of `output`: `.NAME.partial` beside it.
 pub fn staging_path(output: &Path) -> PathBuf {
     let name = output
@@ -156,25 +154,31 @@ fn normalised(v: &serde_json::Value) -> serde_json::Value {
     serde_json::from_str(&v.to_string()).unwrap_or(serde_json::Value::Null)
 }
 
-/// What `--resume` finds for an image-sequence `output` whose job has `params` and names its
-/// first frame `first_index`: a complete output of the same job, a staging folder with some
-/// complete frames of it, or nothing. Another job's output or staging folder is refused with a
-/// message naming the parameters that differ.
-pub fn resume_state(
-    output: &Path,
-    first_index: usize,
-    params: &serde_json::Value,
-) -> Result<ResumeState> {
-    let params = normalised(params);
-    if OutputFormat::from_path(output)?.is_video() {
+/// Open an image-sequence sink for `path` that resumes an interrupted run of the same job
+/// (`opts.params`, required): a complete output made with the same parameters is
+/// [`Resumable::Complete`]; a staging folder of the same job continues after its complete
+/// frames; one without parameters (killed before they were written) is replaced; another job's
+/// output or staging folder is refused, naming the parameters that differ, and left as it is.
+/// The staging folder is inspected only once this process holds its lock, and kept if the run
+/// fails. Videos cannot be resumed.
+pub fn create_resumable_sink(path: &Path, opts: &SinkOptions) -> Result<Resumable> {
+    let format = match opts.format {
+        Some(f) => f,
+        None => OutputFormat::from_path(path)?,
+    };
+    if format.is_video() {
         return Err(Error::param(
             "resume",
             format!(
                 "{} is a video; only image-sequence outputs (a directory) can be resumed",
-                output.display()
+                path.display()
             ),
         ));
     }
+    let params =
+        normalised(opts.params.as_ref().ok_or_else(|| {
+            Error::param("resume", "a resumable output needs the job's parameters")
+        })?);
     let refuse = |what: &Path, found: &serde_json::Value, hint: &str| {
         Error::input(
             what,
@@ -184,40 +188,50 @@ pub fn resume_state(
             ),
         )
     };
-    if output.is_dir() && std::fs::read_dir(output).is_ok_and(|mut d| d.next().is_some()) {
-        return match read_params(&output.join("params.json"))? {
-            Some(found) if found == params => Ok(ResumeState::Complete),
-            Some(found) => Err(refuse(output, &found, "remove it or choose another output")),
+    if path.is_dir() && std::fs::read_dir(path).is_ok_and(|mut d| d.next().is_some()) {
+        return match read_params(&path.join("params.json"))? {
+            Some(found) if found == params => Ok(Resumable::Complete),
+            Some(found) => Err(refuse(path, &found, "remove it or choose another output")),
             None => Err(Error::input(
-                output,
+                path,
                 "already exists and has no params.json, so it cannot be the output of this job; remove it or choose another output",
             )),
         };
     }
-    let stage = staging_path(output);
-    if !stage.is_dir() {
-        return Ok(ResumeState::Fresh);
-    }
-    match read_params(&stage.join("params.json"))? {
-        // Killed before its parameters were written: nothing worth keeping.
-        None => Ok(ResumeState::Fresh),
-        Some(found) if found != params => Err(refuse(
-            &stage,
-            &found,
-            "run without --resume to start over (the staging folder is then replaced)",
-        )),
-        Some(_) => {
-            let mut frames = 0;
-            while ["png", "tif"].iter().any(|ext| {
-                stage
-                    .join(format!("frame_{:06}.{ext}", first_index + frames))
-                    .is_file()
-            }) {
-                frames += 1;
+    let (lock, lock_path) = lock_output(path)?;
+    let stage = staging_path(path);
+    let mut done = 0;
+    let mut reuse = false;
+    if stage.is_dir() {
+        match read_params(&stage.join("params.json"))? {
+            // Killed before its parameters were written: nothing worth keeping.
+            None => {}
+            Some(found) if found != params => {
+                return Err(refuse(
+                    &stage,
+                    &found,
+                    "run without --resume to start over (the staging folder is then replaced)",
+                ))
             }
-            Ok(ResumeState::Continue { frames })
+            Some(_) => {
+                reuse = true;
+                while ["png", "tif"].iter().any(|ext| {
+                    stage
+                        .join(format!("frame_{:06}.{ext}", opts.first_index + done))
+                        .is_file()
+                }) {
+                    done += 1;
+                }
+            }
         }
     }
+    let stage = Staging::with_lock(path, true, reuse, true, lock, lock_path)?;
+    let opts = SinkOptions {
+        resume: true,
+        ..opts.clone()
+    };
+    let sink = image_sink(stage, format, &opts, done)?;
+    Ok(Resumable::Sink { sink, done })
 }
 
 /// Somewhere frames can be written, in order.
@@ -246,21 +260,8 @@ pub fn create_sink(path: &Path, opts: &SinkOptions) -> Result<Box<dyn FrameSink>
     }
     Ok(match format {
         OutputFormat::PngSequence | OutputFormat::TiffSequence => {
-            let stage = Staging::open(path, true, opts.resume.is_some())?;
-            if let Some(p) = &opts.params {
-                let at = stage.path().join("params.json");
-                if !at.is_file() {
-                    write_json(&at, p)?;
-                }
-            }
-            Box::new(ImageSeqSink {
-                stage,
-                tiff: format == OutputFormat::TiffSequence,
-                shape: None,
-                written: opts.resume.unwrap_or(0),
-                first: opts.first_index,
-                fps: opts.fps,
-            })
+            let stage = Staging::open(path, true, opts.resume)?;
+            image_sink(stage, format, opts, 0)?
         }
         OutputFormat::H264 | OutputFormat::Ffv1 | OutputFormat::Gif => Box::new(VideoSink {
             stage: Staging::open(path, false, false)?,
@@ -273,6 +274,90 @@ pub fn create_sink(path: &Path, opts: &SinkOptions) -> Result<Box<dyn FrameSink>
             buf: Vec::new(),
         }),
     })
+}
+
+/// An image-sequence sink over `stage` whose next frame is `first_index + done`; writes
+/// `params.json` (atomically) when given and not there yet.
+fn image_sink(
+    stage: Staging,
+    format: OutputFormat,
+    opts: &SinkOptions,
+    done: usize,
+) -> Result<Box<dyn FrameSink>> {
+    if let Some(p) = &opts.params {
+        let at = stage.path().join("params.json");
+        if !at.is_file() {
+            let text = serde_json::to_string_pretty(p)
+                .map_err(|e| Error::input(&at, format!("cannot serialise parameters: {e}")))?;
+            crate::util::write_atomic(&at, (text + "\n").as_bytes())?;
+        }
+    }
+    Ok(Box::new(ImageSeqSink {
+        stage,
+        tiff: format == OutputFormat::TiffSequence,
+        shape: None,
+        written: done,
+        first: opts.first_index,
+        fps: opts.fps,
+    }))
+}
+
+/// Take the advisory lock `.NAME.lock` beside `final_path`: refused while another process
+/// holds it. The lock file is re-checked after locking (same file as the path names) so a
+/// process that locked a file another one was removing retries.
+fn lock_output(final_path: &Path) -> Result<(std::fs::File, PathBuf)> {
+    let name = final_path
+        .file_name()
+        .ok_or_else(|| {
+            Error::param(
+                "output",
+                format!("{} has no file name", final_path.display()),
+            )
+        })?
+        .to_string_lossy()
+        .into_owned();
+    let parent = parent_of(final_path);
+    std::fs::create_dir_all(&parent).map_err(|e| Error::io(&parent, e))?;
+    let lock_path = parent.join(format!(".{name}.lock"));
+    for _ in 0..20 {
+        let lock = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&lock_path)
+            .map_err(|e| Error::io(&lock_path, e))?;
+        match lock.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                return Err(Error::input(
+                    final_path,
+                    "another process is writing this output right now; wait for it to finish or choose another output",
+                ))
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(Error::io(&lock_path, e)),
+        }
+        if same_file(&lock, &lock_path) {
+            return Ok((lock, lock_path));
+        }
+    }
+    Err(Error::input(
+        final_path,
+        "could not take the output's lock (its lock file keeps changing); try again",
+    ))
+}
+
+#[cfg(unix)]
+fn same_file(f: &std::fs::File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (f.metadata(), std::fs::metadata(path)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
+    }
+}
+
+#[cfg(not(unix))]
+fn same_file(_: &std::fs::File, path: &Path) -> bool {
+    path.exists()
 }
 
 fn muxer_for(path: &Path, format: OutputFormat) -> &'static str {
@@ -305,20 +390,15 @@ impl Staging {
 
     /// Prepare to write `final_path`. Refuses to replace a non-empty directory or to swap a
     /// file for a directory or back (an existing file is replaced on commit), and refuses while
-    /// another process stages the same output. With `resume` an existing staging folder is kept
-    /// (and kept on failure); without, a stale one (from a killed run) is replaced.
-    pub(crate) fn open(final_path: &Path, dir: bool, resume: bool) -> Result<Self> {
-        let name = final_path
-            .file_name()
-            .ok_or_else(|| {
-                Error::param(
-                    "output",
-                    format!("{} has no file name", final_path.display()),
-                )
-            })?
-            .to_string_lossy()
-            .into_owned();
-        let parent = parent_of(final_path);
+    /// another process stages the same output. A stale staging folder (from a killed run) is
+    /// replaced; with `keep` the staging folder is kept if the run fails.
+    pub(crate) fn open(final_path: &Path, dir: bool, keep: bool) -> Result<Self> {
+        Self::check_final(final_path, dir)?;
+        let (lock, lock_path) = lock_output(final_path)?;
+        Self::with_lock(final_path, dir, false, keep, lock, lock_path)
+    }
+
+    fn check_final(final_path: &Path, dir: bool) -> Result<()> {
         if let Ok(meta) = std::fs::metadata(final_path) {
             let refuse = |why: &str| Err(Error::input(final_path, why.to_string()));
             match (meta.is_dir(), dir) {
@@ -344,26 +424,21 @@ impl Staging {
                 (false, false) => {}
             }
         }
-        std::fs::create_dir_all(&parent).map_err(|e| Error::io(&parent, e))?;
-        let lock_path = parent.join(format!(".{name}.lock"));
-        let lock = std::fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&lock_path)
-            .map_err(|e| Error::io(&lock_path, e))?;
-        match lock.try_lock() {
-            Ok(()) => {}
-            Err(std::fs::TryLockError::WouldBlock) => {
-                return Err(Error::input(
-                    final_path,
-                    "another process is writing this output right now; wait for it to finish or choose another output",
-                ))
-            }
-            Err(std::fs::TryLockError::Error(e)) => return Err(Error::io(&lock_path, e)),
-        }
+        Ok(())
+    }
+
+    /// With the output's lock held: reuse the staging folder as it is (`reuse`) or replace it.
+    fn with_lock(
+        final_path: &Path,
+        dir: bool,
+        reuse: bool,
+        keep: bool,
+        lock: std::fs::File,
+        lock_path: PathBuf,
+    ) -> Result<Self> {
+        Self::check_final(final_path, dir)?;
         let tmp = staging_path(final_path);
-        if !(resume && dir && tmp.is_dir()) {
+        if !(reuse && dir && tmp.is_dir()) {
             remove_path(&tmp);
             if dir {
                 std::fs::create_dir(&tmp).map_err(|e| Error::io(&tmp, e))?;
@@ -374,7 +449,7 @@ impl Staging {
             tmp,
             dir,
             done: false,
-            keep: resume,
+            keep,
             lock_path,
             _lock: lock,
         })
@@ -385,13 +460,25 @@ impl Staging {
         &self.tmp
     }
 
-    /// Move the staged output to the final name.
+    /// Move the staged output to the final name. If that fails the finished output stays in
+    /// the staging folder, and the error says where.
     pub(crate) fn commit(mut self) -> Result<PathBuf> {
+        // From here on the staged output is complete: never delete it.
+        self.keep = true;
+        let kept = |e: std::io::Error| {
+            Error::input(
+                &self.final_path,
+                format!(
+                    "cannot move the finished output into place ({e}); it is complete in {}",
+                    self.tmp.display()
+                ),
+            )
+        };
         if self.dir && self.final_path.is_dir() {
             // Checked empty in `open`; `remove_dir` fails (safely) if something appeared since.
-            std::fs::remove_dir(&self.final_path).map_err(|e| Error::io(&self.final_path, e))?;
+            std::fs::remove_dir(&self.final_path).map_err(kept)?;
         }
-        std::fs::rename(&self.tmp, &self.final_path).map_err(|e| Error::io(&self.final_path, e))?;
+        std::fs::rename(&self.tmp, &self.final_path).map_err(kept)?;
         self.done = true;
         Ok(self.final_path.clone())
     }

@@ -410,6 +410,38 @@ fn full_disk_is_one_clear_line_and_loses_nothing() {
     assert_eq!(frames_in(&out), 60);
 }
 
+/// `--resume` onto a staging folder with no parameters (another command's, or a run killed
+/// before it wrote them) starts from scratch: nothing of the old folder reaches the output.
+#[test]
+fn resume_replaces_a_staging_folder_without_parameters() {
+    if crate::common::gpu().is_none() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let input = tmp.path().join("in");
+    synth(&input, 64, 48, 20, 25.0, 5.0);
+    let out = tmp.path().join("out");
+    std::fs::create_dir_all(staging(&out)).unwrap();
+    std::fs::write(staging(&out).join("frame_000003.png"), b"not a frame").unwrap();
+    std::fs::write(staging(&out).join("frame_009999.png"), b"not a frame").unwrap();
+    ok(&[
+        "magnify",
+        s(&input),
+        "-o",
+        s(&out),
+        "--alpha",
+        "5",
+        "--band",
+        "4,6",
+        "--temporal",
+        "butterworth",
+        "--resume",
+    ]);
+    assert_eq!(frames_in(&out), 20);
+    assert!(!out.join("frame_009999.png").exists());
+    assert!(image::open(out.join("frame_000003.png")).is_ok());
+}
+
 /// A frame file that turns out truncated: the error names the file and the frame, nothing is
 /// left under the final name, and no staging folder without --resume.
 #[test]
