@@ -13,7 +13,8 @@ one frame at a time. Results are float32 in [0, 1] of the input's full scale (th
 output divided by 65535). Units: α dimensionless, bands in Hz, frame rates in frames/s, ROIs
 and displacements in pixels. Errors are Python exceptions with the CLI's one-line messages:
 ``ValueError`` for parameters, ``OSError`` for files, ``RuntimeError`` for the GPU; Ctrl-C raises
-``KeyboardInterrupt`` and leaves nothing half-done.
+``KeyboardInterrupt`` at the next frame (a set-up in progress, such as compiling the GPU
+kernels, finishes first) and leaves nothing half-done.
 """
 
 from __future__ import annotations

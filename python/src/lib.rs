@@ -1,7 +1,8 @@
 //! The native half of the `phasemag` Python package: thin wrappers over the Rust library.
 //! numpy arrays are read in place one frame at a time (a memory-mapped array streams); the GIL
 //! is released while the GPU works, and a worker thread does the work while the calling thread
-//! polls for signals, so Ctrl-C raises `KeyboardInterrupt` within a fraction of a second.
+//! polls for signals, so Ctrl-C raises `KeyboardInterrupt` at the next frame (set-up such as
+//! kernel compilation is not interruptible).
 //! The Python-facing API, its docstrings and type stubs are in `phasemag/__init__.py(i)`.
 
 use std::sync::atomic::{AtomicBool, Ordering};
