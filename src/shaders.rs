@@ -38,6 +38,8 @@ pub const AMPLIFY: &str = include_str!("../shaders/phase/amplify.wgsl");
 pub const BLUR: &str = include_str!("../shaders/phase/blur.wgsl");
 /// Phase-based displacement sums over a region of interest.
 pub const PHASE_TRACK: &str = include_str!("../shaders/phase_track.wgsl");
+/// Phase-based displacement sums in a window around each of many points.
+pub const PHASE_FIELD: &str = include_str!("../shaders/phase_field.wgsl");
 
 /// A `const` value to prepend.
 #[derive(Clone, Debug)]

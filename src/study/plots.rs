@@ -30,7 +30,7 @@ use plotters::style::{register_font, FontStyle};
 /// The embedded font (DejaVu Sans, Bitstream Vera licence).
 static FONT_BYTES: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 /// Family name under which the embedded font is registered.
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 /// Default canvas size of [`line_plot`], in pixels.
 pub const DEFAULT_SIZE: (u32, u32) = (900, 600);
@@ -127,7 +127,7 @@ impl Series {
 // Shared plumbing
 // ---------------------------------------------------------------------------
 
-fn ensure_font() -> Result<(), String> {
+pub(crate) fn ensure_font() -> Result<(), String> {
     static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
     REGISTERED
         .get_or_init(|| {

@@ -124,7 +124,13 @@ impl PhaseMeter {
         Ok(PhaseMeter { pyr, kernel })
     }
 
-    fn build(&self, gpu: &Gpu, frame: &Frame) {
+    /// The pyramid the meter builds.
+    pub fn pyramid(&self) -> &GpuPyramid {
+        &self.pyr
+    }
+
+    /// Upload `frame` and build its pyramid.
+    pub fn build(&self, gpu: &Gpu, frame: &Frame) {
         gpu.write(self.pyr.frame_in(), 0, &frame.luma());
         let mut b = Batch::new();
         self.pyr.encode_build(&mut b);
@@ -301,7 +307,7 @@ impl<'g> PhaseTracker<'g> {
 }
 
 /// Solve `[m0 m1; m1 m2] dd = −[m3; m4]` and add `dd` to `d`; `None` when ill-conditioned.
-fn solve(mut m: [f64; 5], d: (f64, f64)) -> Option<(f64, f64)> {
+pub(crate) fn solve(mut m: [f64; 5], d: (f64, f64)) -> Option<(f64, f64)> {
     // A small ridge keeps a direction without phase structure (a 1-D pattern) at its prior.
     let ridge = 1e-6 * (m[0] + m[2]);
     m[0] += ridge;

@@ -13,6 +13,7 @@
 //! stays `v/65535` (a "Lower"-side 12-bit Photron recording therefore spans `[0, 4095/65535]`);
 //! the intensity scale of the recording is kept, never stretched per file.
 
+pub mod cantilever;
 pub mod cine;
 pub mod ffmpeg;
 pub mod imageseq;

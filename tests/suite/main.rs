@@ -17,6 +17,7 @@ mod fft_gpu;
 mod long_stream;
 mod magnify_gpu;
 mod metrics;
+mod modes;
 mod padding;
 mod pipeline;
 mod plan;

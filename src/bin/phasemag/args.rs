@@ -233,6 +233,78 @@ pub enum Command {
     Shard(ShardCmd),
     /// Error, TRAC and ψ of a tracked history against a reference history (e.g. an LVDT).
     Compare(CompareCmd),
+    /// Vibration modes from video: full-field phase displacement, motion spectrum and bands to
+    /// magnify, FDD/EFDD modal identification, pictures, report.html and UFF export.
+    Modes(Box<ModesCmd>),
+    /// Write the cantilever synthetic for modal analysis (a bright bar on a textured background
+    /// vibrating in three bending modes driven by white noise).
+    SynthCantilever(SynthCantileverArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ModesCmd {
+    /// Input recording: image directory, .cih/.cihx, .cine or a video file.
+    pub input: PathBuf,
+    /// Output directory (created; appears complete or not at all).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Region of interest "x,y,w,h" in px (default: the whole frame).
+    #[arg(long)]
+    pub roi: Option<String>,
+    /// Grid step in px; also each point's window half-width.
+    #[arg(long, default_value_t = 8, conflicts_with = "points")]
+    pub grid: usize,
+    /// Points to measure instead of a grid: a CSV with columns x_px,y_px (px), as the
+    /// points.csv this command writes.
+    #[arg(long)]
+    pub points: Option<PathBuf>,
+    /// Displacement components analysed.
+    #[arg(long, value_enum, default_value = "both")]
+    pub axis: phasemag::modes::Axis,
+    /// Pyramid level of the measurement, 0 = finest (default: from the structure's scale).
+    #[arg(long)]
+    pub level: Option<usize>,
+    /// Band analysed "FL,FH" in Hz (default: two lines above 0 up to Nyquist).
+    #[arg(long)]
+    pub band: Option<String>,
+    /// Most modes reported.
+    #[arg(long, default_value_t = 10)]
+    pub max_modes: usize,
+    /// Welch segment in frames (default: min(512, the largest power of two ≤ frames/4)).
+    #[arg(long)]
+    pub segment: Option<usize>,
+    /// Calibration in mm per px (UFF geometry and displacements in mm).
+    #[arg(long)]
+    pub mm_per_px: Option<f64>,
+    /// Frame rate in frames/s (default: the input's own).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Reference frame index.
+    #[arg(long, default_value_t = 0)]
+    pub reference_frame: usize,
+    /// Skip the animated GIF per mode.
+    #[arg(long)]
+    pub no_gifs: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub limits: InputLimits,
+}
+
+#[derive(Args, Debug)]
+pub struct SynthCantileverArgs {
+    /// Output directory (16-bit PNG frames, truth.csv, meta.json).
+    pub out_dir: PathBuf,
+    /// Number of frames.
+    #[arg(long, default_value_t = 2000)]
+    pub frames: usize,
+    /// Camera noise σ in grey levels of 16 bits.
+    #[arg(long, default_value_t = 60.0)]
+    pub noise: f64,
+    /// Seed of the modal forces and the noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
 }
 
 #[derive(Args, Debug)]

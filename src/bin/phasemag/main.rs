@@ -284,6 +284,43 @@ fn synth(s: &SynthArgs) -> Result<()> {
     Ok(())
 }
 
+fn modes_cmd(c: &ModesCmd) -> Result<()> {
+    let lim = c.limits.limits();
+    let mut p = phasemag::modes::ModesParams {
+        roi: c.roi.as_deref().map(track::Roi::parse).transpose()?,
+        grid: c.grid,
+        axis: c.axis,
+        level: c.level,
+        band: c.band.as_deref().map(parse_band).transpose()?,
+        max_modes: c.max_modes,
+        segment: c.segment,
+        mm_per_px: c.mm_per_px,
+        fps: c.fps,
+        reference_frame: c.reference_frame,
+        gifs: !c.no_gifs,
+        ..Default::default()
+    };
+    if let Some(path) = &c.points {
+        let info = video::probe(&c.input, &lim)?;
+        p.points = Some(phasemag::field::read_points(path, info.width, info.height)?);
+    }
+    let gpu = open_gpu(Default::default())?;
+    let r =
+        phasemag::modes::modes_recording(&gpu, &c.input, &c.output, &p, &lim, &Bars::default())?;
+    save_pipelines(&gpu);
+    show(&r, c.json);
+    Ok(())
+}
+
+fn parse_band(s: &str) -> Result<(f64, f64)> {
+    let bad = || phasemag::Error::param("band", format!("{s:?}: give FL,FH in Hz"));
+    let (a, b) = s.split_once(',').ok_or_else(bad)?;
+    Ok((
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    ))
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Info { json } => show(open_gpu(Default::default())?.summary(), json),
@@ -326,6 +363,17 @@ fn run(cli: Cli) -> Result<()> {
         Command::Sweep(a) => sweep(&a)?,
         Command::Bench(a) => bench_cmd(&a)?,
         Command::Shard(c) => shard(&c)?,
+        Command::Modes(c) => modes_cmd(&c)?,
+        Command::SynthCantilever(a) => {
+            let p = video::cantilever::CantileverParams {
+                frames: a.frames,
+                noise: a.noise,
+                seed: a.seed,
+                ..Default::default()
+            };
+            video::cantilever::write_cantilever(&a.out_dir, &p)?;
+            eprintln!("phasemag: wrote {}", a.out_dir.display());
+        }
         Command::Compare(c) => show(
             &track::compare(&c.track, &c.reference, c.alpha, c.mm_per_px)?,
             c.json,

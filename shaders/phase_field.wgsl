@@ -1,0 +1,75 @@
+// Phase-based displacement at many points at once (the displacement field's measurement).
+// The same normal equations as phase_track.wgsl (Fleet-Jepson: local spatial frequency g from
+// the mean phase gradient of the reference and current bands, weight w = |c_r| |c|, residual
+// phase r = wrap(arg(c conj(c_r)) + g . d)), summed over a small window around each point
+// instead of one ROI, each point at its own current estimate d. One invocation per
+// (point, band image), point-major: out[6 (p * count + b) ..] =
+// (sum w gx^2, sum w gx gy, sum w gy^2, sum w gx r, sum w gy r, sum w); the last is the
+// point's structure (local amplitude^2), which masks points without any.
+// Host-supplied constants: WG (host struct: field::FieldParams).
+
+struct FieldParams {
+    hb: u32,
+    wb: u32,
+    count: u32,
+    npts: u32,
+    sx: f32,
+    sy: f32,
+    rx: f32,
+    ry: f32,
+}
+
+// Bindings (declared by field): coef (current band group), refc (the reference's),
+// pts (x, y, dx, dy per point, frame px), sums (six per point and band image), fp.
+
+const PI: f32 = 3.14159265358979;
+
+fn wrap(x: f32) -> f32 {
+    return x - 2.0 * PI * round(x / (2.0 * PI));
+}
+
+// One invocation per (point, band image): windows are small (a few band pixels on a side), so
+// a serial loop beats a workgroup reduction with its barriers.
+@compute @workgroup_size(WG)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let item = gid.x + gid.y * nwg.x * WG;
+    if (item >= fp.npts * fp.count) {
+        return;
+    }
+    let p = item / fp.count;
+    let b = item % fp.count;
+    let pt = pts[p];
+    let base = b * fp.hb * fp.wb;
+    let cx = pt.x * fp.sx;
+    let cy = pt.y * fp.sy;
+    let i0 = u32(clamp(floor(cy - fp.ry), 0.0, f32(fp.hb - 1u)));
+    let i1 = u32(clamp(ceil(cy + fp.ry), f32(i0 + 1u), f32(fp.hb)));
+    let j0 = u32(clamp(floor(cx - fp.rx), 0.0, f32(fp.wb - 1u)));
+    let j1 = u32(clamp(ceil(cx + fp.rx), f32(j0 + 1u), f32(fp.wb)));
+    var acc = array<f32, 6>(0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    for (var i = i0; i < i1; i++) {
+        for (var j = j0; j < j1; j++) {
+            let jp = base + i * fp.wb + (j + 1u) % fp.wb;
+            let jm = base + i * fp.wb + (j + fp.wb - 1u) % fp.wb;
+            let ip = base + ((i + 1u) % fp.hb) * fp.wb + j;
+            let im = base + ((i + fp.hb - 1u) % fp.hb) * fp.wb + j;
+            let cr = refc[base + i * fp.wb + j];
+            let c = coef[base + i * fp.wb + j];
+            let gx = 0.25 * fp.sx * (carg(cmul(refc[jp], cconj(cr))) + carg(cmul(cr, cconj(refc[jm])))
+                + carg(cmul(coef[jp], cconj(c))) + carg(cmul(c, cconj(coef[jm]))));
+            let gy = 0.25 * fp.sy * (carg(cmul(refc[ip], cconj(cr))) + carg(cmul(cr, cconj(refc[im])))
+                + carg(cmul(coef[ip], cconj(c))) + carg(cmul(c, cconj(coef[im]))));
+            let w = sqrt(cabs2(cr) * cabs2(c));
+            let r = wrap(carg(cmul(c, cconj(cr))) + gx * pt.z + gy * pt.w);
+            acc[0] += w * gx * gx;
+            acc[1] += w * gx * gy;
+            acc[2] += w * gy * gy;
+            acc[3] += w * gx * r;
+            acc[4] += w * gy * r;
+            acc[5] += w;
+        }
+    }
+    for (var q = 0u; q < 6u; q++) {
+        sums[item * 6u + q] = acc[q];
+    }
+}

@@ -1,0 +1,503 @@
+//! The displacement field: phase-based displacement at many points of a recording at once.
+//!
+//! Points lie on a grid over a region of interest (or are given). For every point the
+//! displacement `(dx, dy)` (frame px) of each frame against the reference frame comes from the
+//! local phase of the oriented bands of the complex steerable pyramid in a small window around
+//! the point: the same weighted least squares as the ROI phase tracker ([`crate::track::phase`],
+//! `shaders/phase_track.wgsl`), one window per point, all points in one dispatch per band group
+//! (`shaders/phase_field.wgsl`) right after the pyramid is built on the GPU. Two levels are used,
+//! coarse to fine: the level above the measurement level `L` gives a prior (it follows motions
+//! of more than a band pixel), then two solves at level `L` refine it.
+//!
+//! * **Structure and masking.** A point's structure is the RMS local amplitude `A = √(Σ w / n)`
+//!   of level `L`'s bands over its window in the reference frame (`w = |c|²`, fraction of full
+//!   scale). Points with `A < max(0.1 · A_max, 2·10⁻³)` carry no usable phase (flat interiors,
+//!   noise) and are masked: listed, never measured.
+//! * **Level.** Unless given, `L` is the level with the most phase information over the points,
+//!   `Σ w |g|²` per frame pixel (`g` the local spatial frequency): the scale at which the
+//!   structure carries its edges and texture; among the levels whose wavelength `4 · 2^L` px
+//!   is at most the window's half-width (level 0 when none is), since a band's filters reach
+//!   about two wavelengths and a coarser level would report a strong edge's motion at points
+//!   beside it.
+//! * **Frame.** Displacements are in the reference frame's pixels, x right and y down, as every
+//!   tracker reports them.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use bytemuck::{Pod, Zeroable};
+
+use crate::error::{Error, Result};
+use crate::fft::FftEngine;
+use crate::frame::Frame;
+use crate::gpu::{Access, Batch, BindingDecl, Bindings, Gpu, GpuBuffer, Kernel, KernelSource};
+use crate::pyramid::{Pyramid, PyramidSpec};
+use crate::shaders::{self, Const};
+use crate::track::phase::PhaseMeter;
+use crate::track::Roi;
+
+/// Host twin of WGSL `FieldParams` (`shaders/phase_field.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct FieldParams {
+    /// Band rows.
+    pub hb: u32,
+    /// Band columns.
+    pub wb: u32,
+    /// Band images in the group.
+    pub count: u32,
+    /// Points measured.
+    pub npts: u32,
+    /// Band pixels per frame pixel along x.
+    pub sx: f32,
+    /// Band pixels per frame pixel along y.
+    pub sy: f32,
+    /// Window half-width along x, band px.
+    pub rx: f32,
+    /// Window half-height along y, band px.
+    pub ry: f32,
+}
+
+const WG: u32 = 64;
+const SUMS: usize = 6;
+/// Points whose RMS local amplitude is below this (fraction of full scale) are masked.
+pub const AMPLITUDE_FLOOR: f64 = 2e-3;
+/// ... or below this fraction of the largest point's.
+pub const AMPLITUDE_FRACTION: f64 = 0.1;
+
+/// The field kernel (`shaders/phase_field.wgsl`).
+pub fn kernel_source() -> KernelSource {
+    KernelSource {
+        label: "phase field".into(),
+        body: shaders::compose(
+            &[Const::U32("WG", WG)],
+            &[shaders::COMPLEX, shaders::PHASE_FIELD],
+        ),
+        bindings: vec![
+            BindingDecl::new("coef", "array<vec2<f32>>", Access::Read),
+            BindingDecl::new("refc", "array<vec2<f32>>", Access::Read),
+            BindingDecl::new("pts", "array<vec4<f32>>", Access::Read),
+            BindingDecl::new("sums", "array<f32>", Access::ReadWrite),
+            BindingDecl::new("fp", "FieldParams", Access::Uniform),
+        ],
+    }
+}
+
+/// How the field is sampled and measured.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FieldOptions {
+    /// Window half-width around each point, frame px (default: the grid step, 8).
+    pub radius: f64,
+    /// Measurement level (0 = finest); `None` chooses it (module docs).
+    pub level: Option<usize>,
+    /// Pyramid (octave, 4 orientations).
+    pub pyramid: PyramidSpec,
+}
+
+impl Default for FieldOptions {
+    fn default() -> Self {
+        FieldOptions {
+            radius: 8.0,
+            level: None,
+            pyramid: PyramidSpec::new(Pyramid::Octave),
+        }
+    }
+}
+
+/// One point of the field.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct FieldPoint {
+    /// Position, frame px (x right).
+    pub x: f64,
+    /// Position, frame px (y down).
+    pub y: f64,
+    /// No usable structure: not measured.
+    pub masked: bool,
+    /// RMS local amplitude at the measurement level (fraction of full scale).
+    pub amplitude: f64,
+}
+
+/// Grid points every `step` px over `roi` (the whole frame without one), at pixel centres
+/// `roi.x + step/2 + k·step`, rows likewise.
+pub fn grid_points(
+    width: usize,
+    height: usize,
+    roi: Option<Roi>,
+    step: usize,
+) -> Result<Vec<(f64, f64)>> {
+    if step == 0 {
+        return Err(Error::param("grid", "the grid step must be at least 1 px"));
+    }
+    let roi = roi.unwrap_or(Roi::full(width, height));
+    roi.validate(width, height)?;
+    let mut pts = Vec::new();
+    let half = (step / 2) as f64;
+    let mut y = roi.y as f64 + half;
+    while y < (roi.y + roi.h) as f64 {
+        let mut x = roi.x as f64 + half;
+        while x < (roi.x + roi.w) as f64 {
+            pts.push((x + 0.5 * (step % 2) as f64, y + 0.5 * (step % 2) as f64));
+            x += step as f64;
+        }
+        y += step as f64;
+    }
+    if pts.is_empty() {
+        return Err(Error::param(
+            "grid",
+            format!("a step of {step} px leaves no point in the ROI"),
+        ));
+    }
+    Ok(pts)
+}
+
+/// Read points in the format [`write_points`] writes (`point,x_px,y_px,masked`; `masked` is
+/// recomputed). Every point must lie inside the `width × height` frame.
+pub fn read_points(path: &Path, width: usize, height: usize) -> Result<Vec<(f64, f64)>> {
+    let t = crate::util::Table::read(path)?;
+    let (xs, ys) = match (t.column("x_px"), t.column("y_px")) {
+        (Some(x), Some(y)) => (x, y),
+        _ => {
+            return Err(Error::input(
+                path,
+                "needs columns x_px and y_px (the points.csv that `phasemag modes` writes)",
+            ))
+        }
+    };
+    if xs.is_empty() {
+        return Err(Error::input(path, "lists no points"));
+    }
+    let mut pts = Vec::with_capacity(xs.len());
+    for (k, (&x, &y)) in xs.iter().zip(&ys).enumerate() {
+        if !(x.is_finite()
+            && y.is_finite()
+            && x >= 0.0
+            && y >= 0.0
+            && x < width as f64
+            && y < height as f64)
+        {
+            return Err(Error::input(
+                path,
+                format!("point {k} at ({x}, {y}) px is outside the {width}×{height} frame"),
+            ));
+        }
+        pts.push((x, y));
+    }
+    Ok(pts)
+}
+
+/// Write `point,x_px,y_px,masked,amplitude` (whole or not at all).
+pub fn write_points(path: &Path, points: &[FieldPoint]) -> Result<()> {
+    use std::fmt::Write as _;
+    let mut s = String::from("point,x_px,y_px,masked,amplitude\n");
+    for (k, p) in points.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "{k},{},{},{},{:.6e}",
+            p.x, p.y, p.masked as u8, p.amplitude
+        );
+    }
+    crate::util::write_atomic(path, s.as_bytes())
+}
+
+struct FieldGroup {
+    level: usize,
+    count: usize,
+    params: GpuBuffer,
+    sums: GpuBuffer,
+    bind: Bindings,
+    fp: FieldParams,
+    grid: [u32; 3],
+    _refc: GpuBuffer,
+}
+
+/// Measures the displacement of many points per frame (module docs).
+pub struct PhaseField<'g> {
+    gpu: &'g Gpu,
+    meter: PhaseMeter,
+    kernel: Arc<Kernel>,
+    groups: Vec<FieldGroup>,
+    pts: GpuBuffer,
+    points: Vec<FieldPoint>,
+    active: Vec<usize>,
+    level: usize,
+    width: usize,
+    height: usize,
+    prev: Vec<[f64; 2]>,
+    prev2: Vec<[f64; 2]>,
+    frames: usize,
+}
+
+impl<'g> PhaseField<'g> {
+    /// Build the reference pyramid, choose the level, mask points without structure.
+    pub fn new(
+        gpu: &'g Gpu,
+        fft: &FftEngine,
+        reference: &Frame,
+        points: &[(f64, f64)],
+        opts: &FieldOptions,
+    ) -> Result<PhaseField<'g>> {
+        let (w, h) = (reference.width, reference.height);
+        if points.is_empty() {
+            return Err(Error::param("points", "no point to measure"));
+        }
+        if !(opts.radius.is_finite() && opts.radius >= 1.0) {
+            return Err(Error::param(
+                "radius",
+                format!("{} must be ≥ 1 px", opts.radius),
+            ));
+        }
+        for &(x, y) in points {
+            if !(x >= 0.0 && y >= 0.0 && x < w as f64 && y < h as f64) {
+                return Err(Error::param(
+                    "points",
+                    format!("({x}, {y}) px is outside the {w}×{h} frame"),
+                ));
+            }
+        }
+        let meter = PhaseMeter::new(gpu, fft, h, w, &opts.pyramid)?;
+        let kernel = gpu.kernel_from(&kernel_source())?;
+        meter.build(gpu, reference);
+        let n = points.len();
+        let pts = gpu.buffer("field points", (n * 16) as u64)?;
+        let host: Vec<[f32; 4]> = points
+            .iter()
+            .map(|&(x, y)| [x as f32, y as f32, 0.0, 0.0])
+            .collect();
+        gpu.write(&pts, 0, &host);
+        let pyr = meter.pyramid();
+        let mut groups = Vec::new();
+        for (g, shape) in pyr.shapes().into_iter().enumerate() {
+            let (hb, wb) = (shape.height, shape.width);
+            let sx = wb as f64 / w as f64;
+            let sy = hb as f64 / h as f64;
+            let coef = pyr.coefficients(g);
+            let refc = gpu.buffer("field reference", coef.size())?;
+            let mut cb = Batch::new();
+            cb.copy(coef, 0, &refc, 0, coef.size());
+            gpu.submit(&cb);
+            let fp = FieldParams {
+                hb: hb as u32,
+                wb: wb as u32,
+                count: shape.count() as u32,
+                npts: n as u32,
+                sx: sx as f32,
+                sy: sy as f32,
+                rx: (opts.radius * sx).max(1.0) as f32,
+                ry: (opts.radius * sy).max(1.0) as f32,
+            };
+            let params = gpu.buffer_from("field params", &[fp])?;
+            let sums = gpu.buffer("field sums", (n * shape.count() * SUMS * 4) as u64)?;
+            let bind = gpu.bind_named(
+                &kernel,
+                &[
+                    ("coef", coef.into()),
+                    ("refc", (&refc).into()),
+                    ("pts", (&pts).into()),
+                    ("sums", (&sums).into()),
+                    ("fp", (&params).into()),
+                ],
+            )?;
+            let (grid, _) = gpu.grid((n * shape.count()).div_ceil(WG as usize) as u64)?;
+            groups.push(FieldGroup {
+                level: shape.level,
+                count: shape.count(),
+                params,
+                sums,
+                bind,
+                fp,
+                grid,
+                _refc: refc,
+            });
+        }
+        let levels = groups.iter().map(|g| g.level).max().unwrap_or(0) + 1;
+        // Reference against itself: structure per point and level.
+        let mut info = vec![0.0f64; levels];
+        let mut amp2 = vec![vec![0.0f64; n]; levels];
+        let mut npx = vec![vec![0.0f64; n]; levels];
+        let mut b = Batch::new();
+        for g in &groups {
+            b.dispatch(&kernel, &g.bind, g.grid);
+        }
+        gpu.submit(&b);
+        for g in &groups {
+            let s: Vec<f32> = gpu.read(&g.sums, 0, n * g.count * SUMS)?;
+            let (win_x, win_y) = window_px(&g.fp);
+            for p in 0..n {
+                for k in 0..g.count {
+                    let q = &s[(p * g.count + k) * SUMS..][..SUMS];
+                    info[g.level] += (q[0] + q[2]) as f64 / (g.fp.sx * g.fp.sy) as f64;
+                    amp2[g.level][p] += q[5] as f64;
+                    npx[g.level][p] += win_x * win_y;
+                }
+            }
+        }
+        // Levels whose wavelength (4 · 2^l px at the octave's centre) fits the window's
+        // half-width, so a point's displacement is its own window's and not a strong edge's
+        // nearby (the filters reach about two wavelengths).
+        let usable = |l: usize| 4.0 * (1u64 << l) as f64 <= opts.radius;
+        let level = match opts.level {
+            Some(l) if l >= levels => {
+                return Err(Error::param(
+                    "level",
+                    format!("{l} is beyond the pyramid's {levels} levels (0 = finest)"),
+                ))
+            }
+            Some(l) => l,
+            None => (0..levels)
+                .filter(|&l| usable(l))
+                .max_by(|&a, &b| info[a].total_cmp(&info[b]))
+                .unwrap_or(0),
+        };
+        let amplitude: Vec<f64> = (0..n)
+            .map(|p| (amp2[level][p] / npx[level][p].max(1.0)).sqrt())
+            .collect();
+        let amax = amplitude.iter().cloned().fold(0.0, f64::max);
+        let threshold = (AMPLITUDE_FRACTION * amax).max(AMPLITUDE_FLOOR);
+        let points: Vec<FieldPoint> = points
+            .iter()
+            .zip(&amplitude)
+            .map(|(&(x, y), &a)| FieldPoint {
+                x,
+                y,
+                masked: a.is_nan() || a < threshold,
+                amplitude: a,
+            })
+            .collect();
+        let active: Vec<usize> = (0..n).filter(|&p| !points[p].masked).collect();
+        if active.is_empty() {
+            return Err(Error::param(
+                "roi",
+                format!(
+                    "no point has image structure (largest local amplitude {amax:.2e} of full scale, below {AMPLITUDE_FLOOR:.0e}): choose a region over edges or texture of the structure"
+                ),
+            ));
+        }
+        // Keep the measuring levels, L and L + 1; only the active points are measured.
+        groups.retain(|g| g.level == level || g.level == level + 1);
+        let na = active.len();
+        for g in &mut groups {
+            g.fp.npts = na as u32;
+            gpu.write(&g.params, 0, &[g.fp]);
+            g.grid = gpu.grid((na * g.count).div_ceil(WG as usize) as u64)?.0;
+        }
+        Ok(PhaseField {
+            gpu,
+            meter,
+            kernel,
+            groups,
+            pts,
+            points,
+            active,
+            level,
+            width: w,
+            height: h,
+            prev: vec![[0.0; 2]; na],
+            prev2: vec![[0.0; 2]; na],
+            frames: 0,
+        })
+    }
+
+    /// Every point, masked ones included, in the order given.
+    pub fn points(&self) -> &[FieldPoint] {
+        &self.points
+    }
+
+    /// Indices (into [`Self::points`]) of the measured points, in the order of
+    /// [`Self::measure`]'s output.
+    pub fn active(&self) -> &[usize] {
+        &self.active
+    }
+
+    /// The measurement level (0 = finest).
+    pub fn level(&self) -> usize {
+        self.level
+    }
+
+    fn sums(&self, groups: &[&FieldGroup], est: &[[f64; 2]]) -> Result<Vec<[f64; 5]>> {
+        let host: Vec<[f32; 4]> = self
+            .active
+            .iter()
+            .zip(est)
+            .map(|(&p, d)| {
+                let q = &self.points[p];
+                [q.x as f32, q.y as f32, d[0] as f32, d[1] as f32]
+            })
+            .collect();
+        self.gpu.write(&self.pts, 0, &host);
+        let mut b = Batch::new();
+        for g in groups {
+            b.dispatch(&self.kernel, &g.bind, g.grid);
+        }
+        self.gpu.submit(&b);
+        let na = self.active.len();
+        let mut out = vec![[0.0f64; 5]; na];
+        for g in groups {
+            let s: Vec<f32> = self.gpu.read(&g.sums, 0, na * g.count * SUMS)?;
+            for (p, o) in out.iter_mut().enumerate() {
+                for k in 0..g.count {
+                    let q = &s[(p * g.count + k) * SUMS..][..SUMS];
+                    for (a, v) in o.iter_mut().zip(q) {
+                        *a += *v as f64;
+                    }
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Displacements `(dx, dy)` (frame px) of the measured points in `frame` against the
+    /// reference (see [`Self::active`] for the order).
+    pub fn measure(&mut self, frame: &Frame) -> Result<Vec<[f64; 2]>> {
+        if frame.width != self.width || frame.height != self.height {
+            return Err(Error::param(
+                "frame",
+                format!(
+                    "{}×{} differs from the reference's {}×{}",
+                    frame.width, frame.height, self.width, self.height
+                ),
+            ));
+        }
+        self.meter.build(self.gpu, frame);
+        let mut est: Vec<[f64; 2]> = match self.frames {
+            0 => vec![[0.0; 2]; self.active.len()],
+            1 => self.prev.clone(),
+            _ => self
+                .prev
+                .iter()
+                .zip(&self.prev2)
+                .map(|(a, b)| [2.0 * a[0] - b[0], 2.0 * a[1] - b[1]])
+                .collect(),
+        };
+        let coarse: Vec<&FieldGroup> = self
+            .groups
+            .iter()
+            .filter(|g| g.level == self.level + 1)
+            .collect();
+        let fine: Vec<&FieldGroup> = self
+            .groups
+            .iter()
+            .filter(|g| g.level == self.level)
+            .collect();
+        for stage in [&coarse, &fine, &fine] {
+            if stage.is_empty() {
+                continue;
+            }
+            let m = self.sums(stage, &est)?;
+            for (e, m) in est.iter_mut().zip(m) {
+                if let Some(d) = crate::track::phase::solve(m, (e[0], e[1])) {
+                    *e = [d.0, d.1];
+                }
+            }
+        }
+        self.prev2 = std::mem::replace(&mut self.prev, est.clone());
+        self.frames += 1;
+        Ok(est)
+    }
+}
+
+/// Window extent in band px (columns, rows) of a group, as the kernel clamps it (interior).
+fn window_px(fp: &FieldParams) -> (f64, f64) {
+    let wx = (2.0 * fp.rx as f64).ceil().max(1.0);
+    let wy = (2.0 * fp.ry as f64).ceil().max(1.0);
+    (wx.min(fp.wb as f64), wy.min(fp.hb as f64))
+}

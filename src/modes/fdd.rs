@@ -1,0 +1,246 @@
+//! Frequency domain decomposition (FDD) and its enhanced form (EFDD).
+//!
+//! At each frequency line the cross-spectral density matrix of all channels is
+//! `G(f) = A(f) A(f)ᴴ` with `A = [X_1 … X_K] · √(c/(fs U K))` the segment spectra of the
+//! channels side by side (see [`super::spectrum`]). Its eigenvalues are the squared singular
+//! values of `A`, so `G` is never formed: the Hermitian eigenproblem is solved on the smaller of
+//! `A Aᴴ` (channels²) and `Aᴴ A` (segments²), and `u₁ = A v₁ / σ₁` in the second case. Cost per
+//! line `O(min(C, K)² · max(C, K))`. The first singular value `s₁(f) = σ₁²` (px²/Hz) peaks at
+//! the modes; the shape is its singular vector `u₁` at the peak.
+//!
+//! EFDD: the SDOF bell of a mode is `s₁ − s₂` (the second singular value is the noise floor
+//! under a well-separated mode) on the lines around the peak whose `u₁` has a modal
+//! assurance criterion (MAC) of at least [`BELL_MAC`] with the peak's, zero elsewhere. Its inverse
+//! transform (zero-padded ×4 in time resolution) is the mode's autocorrelation `R(τ)`, divided by
+//! the autocorrelation of the Hann window to undo the segments' windowing. The damped frequency
+//! comes from a straight-line fit to the zero crossings of `R` (half a period apart), the damping
+//! ratio from the logarithmic decrement of its extrema from `|R/R(0)| = 0.95` down to
+//! the first below 0.3 (the later lags are more estimation noise than decay)
+//! (`ζ = δ/√(4π² + δ²)`), and the natural frequency is `f_d/√(1 − ζ²)`. Beside it, the
+//! half-power estimate `ζ ≈ (f₂ − f₁)/(2 f₀)` from the bell's half-power points, which the
+//! Hann window widens by about a line (so it over-estimates light damping at coarse
+//! resolution).
+
+use nalgebra::{DMatrix, DVector};
+use rustfft::num_complex::Complex;
+use rustfft::FftPlanner;
+
+/// Lines whose first singular vector has at least this MAC with the peak's form the bell.
+pub const BELL_MAC: f64 = 0.8;
+
+/// The largest singular values of one line and the first singular vector.
+#[derive(Clone, Debug)]
+pub struct LineSvd {
+    /// `σ₁²`, the first eigenvalue of the cross-spectral matrix.
+    pub s1: f64,
+    /// `σ₂²` (0 with one channel or one segment).
+    pub s2: f64,
+    /// Unit first singular vector (one entry per channel).
+    pub u1: Vec<Complex<f64>>,
+}
+
+/// The FDD of one line: `a` holds the segment spectra, `a[k · channels + c]`, already scaled
+/// (module docs).
+pub fn line_svd(a: &[Complex<f64>], channels: usize, segments: usize) -> LineSvd {
+    assert_eq!(a.len(), channels * segments);
+    let m = DMatrix::from_fn(channels, segments, |c, k| a[k * channels + c]);
+    let (vals, vecs, from_gram) = if channels <= segments {
+        let g = &m * m.adjoint();
+        let e = g.symmetric_eigen();
+        (e.eigenvalues, e.eigenvectors, false)
+    } else {
+        let g = m.adjoint() * &m;
+        let e = g.symmetric_eigen();
+        (e.eigenvalues, e.eigenvectors, true)
+    };
+    let mut order: Vec<usize> = (0..vals.len()).collect();
+    order.sort_by(|&i, &j| vals[j].total_cmp(&vals[i]));
+    let s1 = vals[order[0]].max(0.0);
+    let s2 = order.get(1).map(|&i| vals[i].max(0.0)).unwrap_or(0.0);
+    let v: DVector<Complex<f64>> = vecs.column(order[0]).into_owned();
+    let u: DVector<Complex<f64>> = if from_gram { &m * v } else { v };
+    let norm = u.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt();
+    let u1 = if norm > 0.0 {
+        u.iter().map(|z| z / norm).collect()
+    } else {
+        vec![Complex::default(); channels]
+    };
+    LineSvd { s1, s2, u1 }
+}
+
+/// Modal assurance criterion `|aᴴb|² / (aᴴa · bᴴb)` (0 when either is zero).
+pub fn mac(a: &[Complex<f64>], b: &[Complex<f64>]) -> f64 {
+    let ab: Complex<f64> = a.iter().zip(b).map(|(x, y)| x.conj() * y).sum();
+    let aa: f64 = a.iter().map(|x| x.norm_sqr()).sum();
+    let bb: f64 = b.iter().map(|x| x.norm_sqr()).sum();
+    if aa > 0.0 && bb > 0.0 {
+        ab.norm_sqr() / (aa * bb)
+    } else {
+        0.0
+    }
+}
+
+/// What EFDD and the half-power method say about one mode.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct ModeFit {
+    /// Natural frequency, Hz (EFDD; the refined peak where EFDD had too few crossings).
+    pub frequency_hz: f64,
+    /// Damping ratio (EFDD log decrement; `None` where the bell gave too few extrema).
+    pub damping_ratio: Option<f64>,
+    /// Damping ratio from the half-power bandwidth of the bell.
+    pub damping_half_power: Option<f64>,
+    /// Lines of the bell, `lo..=hi`.
+    pub bell: (usize, usize),
+    /// Zero crossings used.
+    pub crossings: usize,
+}
+
+/// EFDD of the mode at line `peak`: `s1[l]` the first singular value of every line
+/// `0..=n/2` (zero outside the analysed band), `floor` a noise floor subtracted from the bell
+/// (the second singular value, where there is more than one channel), `u1(l)` its vector (`None` outside the band),
+/// `n` the segment length, `fs` the sampling rate (Hz).
+pub fn efdd<'a>(
+    s1: &[f64],
+    floor: Option<&[f64]>,
+    u1: &dyn Fn(usize) -> Option<&'a [Complex<f64>]>,
+    peak: usize,
+    n: usize,
+    fs: f64,
+) -> ModeFit {
+    let lines = n / 2 + 1;
+    let df = fs / n as f64;
+    let up = u1(peak).expect("peak inside the band");
+    let inside = |l: usize| u1(l).is_some_and(|u| mac(u, up) >= BELL_MAC) && s1[l] > 0.0;
+    let mut lo = peak;
+    while lo > 1 && inside(lo - 1) {
+        lo -= 1;
+    }
+    let mut hi = peak;
+    while hi + 1 < lines && inside(hi + 1) {
+        hi += 1;
+    }
+    let refined = super::spectrum::peak_at(s1, peak, lo, hi + 1, df);
+    let hp = {
+        let (f1, f2) = (refined.low_hz, refined.high_hz);
+        let ok = f1 > lo as f64 * df - 1e-12 && f2 < hi as f64 * df + 1e-12 && f2 > f1;
+        ok.then(|| (f2 - f1) / (2.0 * refined.frequency_hz))
+    };
+    // The bell's autocorrelation, 4× finer in lag.
+    let up4 = 4;
+    let m = n * up4;
+    let mut spec = vec![Complex::new(0.0, 0.0); m];
+    for l in lo..=hi {
+        let v = (s1[l] - floor.map(|f| f[l]).unwrap_or(0.0)).max(0.0);
+        spec[l] = Complex::new(v, 0.0);
+        if l != 0 {
+            spec[m - l] = Complex::new(v, 0.0);
+        }
+    }
+    FftPlanner::new().plan_fft_inverse(m).process(&mut spec);
+    let window = super::spectrum::hann(n);
+    let u: f64 = window.iter().map(|w| w * w).sum();
+    // Linear autocorrelation of the window at lag τ (in samples), interpolated at τ = j/4.
+    let lag_w = |tau: f64| -> f64 {
+        let t0 = tau.floor() as usize;
+        let fr = tau - t0 as f64;
+        let at = |t: usize| -> f64 {
+            if t >= n {
+                return 0.0;
+            }
+            (0..n - t).map(|k| window[k] * window[k + t]).sum::<f64>() / u
+        };
+        at(t0) * (1.0 - fr) + at(t0 + 1) * fr
+    };
+    let half = m / 2;
+    let r: Vec<f64> = (0..half)
+        .map(|j| {
+            let c = lag_w(j as f64 / up4 as f64);
+            if c > 0.05 {
+                spec[j].re / c
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let dt = 1.0 / (fs * up4 as f64);
+    let r0 = r[0];
+    let mut crossings = Vec::new();
+    let mut extrema = Vec::new();
+    let mut last = 0usize;
+    let limit = r
+        .iter()
+        .position(|&v| v == 0.0)
+        .unwrap_or(r.len())
+        .min(r.len());
+    for j in 1..limit {
+        if (r[j - 1] > 0.0) != (r[j] > 0.0) {
+            let t = (j - 1) as f64 + r[j - 1] / (r[j - 1] - r[j]);
+            crossings.push(t * dt);
+            // The extremum between this crossing and the previous one.
+            if !crossings.is_empty() && last > 0 {
+                let (k, v) = (last..j)
+                    .map(|k| (k, r[k].abs()))
+                    .max_by(|a, b| a.1.total_cmp(&b.1))
+                    .unwrap_or((last, 0.0));
+                let _ = k;
+                extrema.push((crossings.len() - 1, v / r0.abs()));
+            }
+            last = j;
+        }
+    }
+    // ln|r_k| = −k δ/2 (k half periods after τ = 0), over the first stretch of extrema from
+    // 0.95 down to 0.3 of R(0): later lags hold more estimation noise than decay.
+    let pts: Vec<(f64, f64)> = extrema
+        .iter()
+        .skip_while(|(_, v)| *v > 0.95)
+        .take_while(|(_, v)| *v >= 0.3)
+        .map(|&(k, v)| (k as f64, v.ln()))
+        .collect();
+    // The crossings up to the last extremum of the fitted stretch (at least 8 when there are).
+    let last_k = extrema
+        .iter()
+        .take_while(|(_, v)| *v >= 0.3)
+        .last()
+        .map(|e| e.0)
+        .unwrap_or(crossings.len());
+    let crossings = &crossings[..crossings.len().min(last_k.max(8))];
+    let fd = if crossings.len() >= 3 {
+        // t_i = t_0 + i / (2 f_d).
+        let nn = crossings.len() as f64;
+        let mi = (nn - 1.0) / 2.0;
+        let mt = crossings.iter().sum::<f64>() / nn;
+        let (mut sxy, mut sxx) = (0.0, 0.0);
+        for (i, t) in crossings.iter().enumerate() {
+            sxy += (i as f64 - mi) * (t - mt);
+            sxx += (i as f64 - mi) * (i as f64 - mi);
+        }
+        let slope = sxy / sxx;
+        (slope > 0.0).then(|| 1.0 / (2.0 * slope))
+    } else {
+        None
+    };
+    let zeta = if pts.len() >= 2 {
+        let nn = pts.len() as f64;
+        let mx = pts.iter().map(|p| p.0).sum::<f64>() / nn;
+        let my = pts.iter().map(|p| p.1).sum::<f64>() / nn;
+        let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+        let sxx: f64 = pts.iter().map(|p| (p.0 - mx) * (p.0 - mx)).sum();
+        let delta = -2.0 * sxy / sxx;
+        (delta > 0.0).then(|| delta / (4.0 * std::f64::consts::PI.powi(2) + delta * delta).sqrt())
+    } else {
+        None
+    };
+    let frequency_hz = match fd {
+        Some(fd) if (fd - refined.frequency_hz).abs() <= df => {
+            fd / (1.0 - zeta.unwrap_or(0.0).powi(2)).sqrt()
+        }
+        _ => refined.frequency_hz,
+    };
+    ModeFit {
+        frequency_hz,
+        damping_ratio: zeta,
+        damping_half_power: hp,
+        bell: (lo, hi),
+        crossings: crossings.len(),
+    }
+}

@@ -1,0 +1,214 @@
+//! The files `phasemag modes` writes (see [`super`]).
+
+use std::fmt::Write as _;
+use std::io::{BufWriter, Write};
+use std::os::unix::fs::FileExt;
+use std::path::Path;
+
+use super::uff::{self, Function, ModeShape, Node};
+use super::{ModesParams, ModesResult, TRANSPOSE_BUDGET};
+use crate::error::{Error, Result};
+use crate::frame::Frame;
+use crate::observe::Observer;
+
+fn save(path: &Path, s: &str) -> Result<()> {
+    std::fs::write(path, s).map_err(|e| Error::io(path, e))
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map(|v| format!("{v:.6}")).unwrap_or_default()
+}
+
+/// Everything but `summary.json`.
+pub fn write_all(
+    dir: &Path,
+    r: &ModesResult,
+    reference: &Frame,
+    p: &ModesParams,
+    input: &str,
+    observer: &dyn Observer,
+) -> Result<()> {
+    crate::field::write_points(&dir.join("points.csv"), &r.points)?;
+    let mut s =
+        String::from("frequency_hz,average_density_px2_per_hz,s1_px2_per_hz,s2_px2_per_hz\n");
+    for l in 0..r.frequencies_hz.len() {
+        let _ = writeln!(
+            s,
+            "{},{:.6e},{:.6e},{:.6e}",
+            r.frequencies_hz[l], r.average_density[l], r.s1[l], r.s2[l]
+        );
+    }
+    save(&dir.join("spectrum.csv"), &s)?;
+    let mut s = String::from("band,frequency_hz,low_hz,high_hz,density_px2_per_hz,magnify\n");
+    for (i, (b, c)) in r.bands.iter().zip(&r.commands).enumerate() {
+        let _ = writeln!(
+            s,
+            "{},{:.6},{:.6},{:.6},{:.6e},\"{c}\"",
+            i + 1,
+            b.frequency_hz,
+            b.low_hz,
+            b.high_hz,
+            b.density
+        );
+    }
+    save(&dir.join("bands.csv"), &s)?;
+    let mut s = String::from("mode,frequency_hz,damping_ratio,damping_half_power,mac_max_other\n");
+    for m in &r.modes {
+        let _ = writeln!(
+            s,
+            "{},{:.6},{},{},{:.6}",
+            m.mode,
+            m.frequency_hz,
+            opt(m.damping_ratio),
+            opt(m.damping_half_power),
+            m.mac_max_other
+        );
+    }
+    save(&dir.join("modes.csv"), &s)?;
+    let mut s = String::from("mode,point,x_px,y_px,dx_re,dx_im,dy_re,dy_im\n");
+    for m in &r.modes {
+        for (q, &pi) in r.measured.iter().enumerate() {
+            let pt = &r.points[pi];
+            let c = m.shape[q];
+            let _ = writeln!(
+                s,
+                "{},{pi},{},{},{:.6},{:.6},{:.6},{:.6}",
+                m.mode, pt.x, pt.y, c[0].re, c[0].im, c[1].re, c[1].im
+            );
+        }
+    }
+    save(&dir.join("shapes.csv"), &s)?;
+    write_uff(dir, r, p)?;
+    super::report::pictures(dir, r, reference, p, observer)?;
+    super::report::html(dir, r, p, input)?;
+    Ok(())
+}
+
+fn write_uff(dir: &Path, r: &ModesResult, p: &ModesParams) -> Result<()> {
+    let scale = p.mm_per_px.unwrap_or(1.0);
+    let unit = if p.mm_per_px.is_some() { "mm" } else { "px" };
+    let nodes: Vec<Node> = r
+        .measured
+        .iter()
+        .map(|&pi| Node {
+            id: pi + 1,
+            x: r.points[pi].x * scale,
+            y: r.points[pi].y * scale,
+        })
+        .collect();
+    save(&dir.join("geometry.uff"), &uff::dataset_2411(&nodes))?;
+    let ids: Vec<usize> = r.measured.iter().map(|&pi| pi + 1).collect();
+    let mut s = String::new();
+    for m in &r.modes {
+        s.push_str(&uff::dataset_55(&ModeShape {
+            mode: m.mode,
+            frequency_hz: m.frequency_hz,
+            damping: m.damping_ratio.or(m.damping_half_power).unwrap_or(0.0),
+            nodes: &ids,
+            shape: &m.shape,
+        }));
+    }
+    save(&dir.join("modes.uff"), &s)?;
+    let comps = p.axis.components();
+    let df = r.resolution_hz;
+    let mut s = String::new();
+    let label = format!("{unit}^2/Hz");
+    for (q, &pi) in r.measured.iter().enumerate() {
+        for (ci, &c) in comps.iter().enumerate() {
+            let data: Vec<f64> = r.densities[q * comps.len() + ci]
+                .iter()
+                .map(|v| v * scale * scale)
+                .collect();
+            s.push_str(&uff::dataset_58(&Function {
+                func_type: 2,
+                node: pi + 1,
+                dir: c as u32 + 1,
+                x0: 0.0,
+                dx: df,
+                abscissa_type: 18,
+                abscissa: ("Frequency", "Hz"),
+                ordinate_type: 8,
+                ordinate: ("Displacement PSD", &label),
+                data: &data,
+                id1: &format!("phasemag Welch density, point {pi}, {}", ["x", "y"][c]),
+            }));
+        }
+    }
+    save(&dir.join("spectra.uff"), &s)?;
+    // Time responses from displacements.npy, a batch of points at a time.
+    let npy_path = dir.join("displacements.npy");
+    let npy = std::fs::File::open(&npy_path).map_err(|e| Error::io(&npy_path, e))?;
+    let header = uff::npy_header(&[r.frames, r.measured.len(), 2]).len() as u64;
+    let np = r.measured.len();
+    let batch = (TRANSPOSE_BUDGET / (r.frames * 2 * 8).max(1)).clamp(1, np.max(1));
+    let out_path = dir.join("displacements.uff");
+    let f = std::fs::File::create(&out_path).map_err(|e| Error::io(&out_path, e))?;
+    let mut out = BufWriter::new(f);
+    let row = np * 2 * 4;
+    let block_frames = (TRANSPOSE_BUDGET / 4 / row.max(1)).clamp(1, r.frames);
+    let mut buf = vec![0u8; block_frames * row];
+    for first in (0..np).step_by(batch) {
+        let last = (first + batch).min(np);
+        let mut hist = vec![vec![0.0f64; r.frames]; (last - first) * 2];
+        let mut t = 0;
+        while t < r.frames {
+            let n = block_frames.min(r.frames - t);
+            npy.read_exact_at(&mut buf[..n * row], header + (t * row) as u64)
+                .map_err(|e| Error::io(&npy_path, e))?;
+            for k in 0..n {
+                for q in first..last {
+                    for c in 0..2 {
+                        let o = k * row + (q * 2 + c) * 4;
+                        let v = f32::from_le_bytes(buf[o..o + 4].try_into().expect("4"));
+                        hist[(q - first) * 2 + c][t + k] = v as f64 * scale;
+                    }
+                }
+            }
+            t += n;
+        }
+        for q in first..last {
+            let pi = r.measured[q];
+            for c in 0..2 {
+                uff::dataset_58b(
+                    &mut out,
+                    &Function {
+                        func_type: 1,
+                        node: pi + 1,
+                        dir: c as u32 + 1,
+                        x0: 0.0,
+                        dx: 1.0 / r.fps,
+                        abscissa_type: 17,
+                        abscissa: ("Time", "s"),
+                        ordinate_type: 8,
+                        ordinate: ("Displacement", unit),
+                        data: &hist[(q - first) * 2 + c],
+                        id1: &format!("phasemag displacement, point {pi}, {}", ["x", "y"][c]),
+                    },
+                )
+                .map_err(|e| Error::io(&out_path, e))?;
+            }
+        }
+    }
+    out.flush().map_err(|e| Error::io(&out_path, e))?;
+    Ok(())
+}
+
+/// `summary.json`: the result without the per-line arrays.
+pub fn write_summary(dir: &Path, r: &ModesResult) -> Result<()> {
+    let mut v = serde_json::to_value(r).map_err(|e| Error::param("summary", e.to_string()))?;
+    if let Some(o) = v.as_object_mut() {
+        for k in [
+            "frequencies_hz",
+            "average_density",
+            "s1",
+            "s2",
+            "points",
+            "measured",
+        ] {
+            o.remove(k);
+        }
+        o.insert("points".into(), r.points.len().into());
+        o.insert("measured_points".into(), r.measured.len().into());
+    }
+    crate::video::writer::write_json(&dir.join("summary.json"), &v)
+}
