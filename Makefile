@@ -79,7 +79,7 @@ test-slurm: setup
 PYVENV := $(abspath target/venv)
 test-python: setup
 	@test -x $(PYVENV)/bin/python || python3 -m venv $(PYVENV)
-	$(PYVENV)/bin/pip install -q --disable-pip-version-check 'maturin>=1.16,<2' pytest numpy 'pyidi==1.4.0'
+	$(PYVENV)/bin/pip install -q --disable-pip-version-check 'maturin>=1.16,<2' pytest numpy 'pyidi==1.4.0' 'pyuff==2.5.8'
 	cd python && VIRTUAL_ENV=$(PYVENV) PATH=$(PYVENV)/bin:$$PATH maturin develop --release -q
 	PHASEMAG_BIN=$(abspath $(BIN)) PHASEMAG_REQUIRE_GPU=1 $(PYVENV)/bin/pytest -q python/tests
 

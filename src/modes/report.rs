@@ -3,10 +3,11 @@
 //! * `svd.png`: the first two singular values of the cross-spectral matrix and the averaged
 //!   density over the band (log scale), modes marked.
 //! * `mode_N.png`: the deflection shape over the reference frame: an arrow per measured point
-//!   along the in-phase part of its complex shape (largest arrow 0.9 grid steps), coloured by
+//!   along the in-phase part of its complex shape (the 98th percentile of the magnitudes drawn
+//!   0.9 grid steps long), coloured by
 //!   the phase of its larger component (hue wheel: red 0°, green 120°, blue 240°).
 //! * `mode_N.gif`: the shape animated over one cycle (16 frames): each point drawn where the
-//!   mode moves it, `p + A · Re(φ e^{iθ})` with `A` one grid step for the largest component.
+//!   mode moves it, `p + A · Re(φ e^{iθ})` with `A` one grid step at the 98th percentile magnitude.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -120,6 +121,21 @@ pub fn pictures(
     let (base, ow, oh) = grey_rgb(reference, sc);
     let step = (p.grid as f64).max(2.0) * sc as f64;
     for m in &r.modes {
+        // Arrows scaled so the 98th percentile of the point magnitudes is 0.9 grid steps (one
+        // noisy point does not shrink the rest to dots).
+        let mut mags: Vec<f64> = m
+            .shape
+            .iter()
+            .map(|c| (c[0].norm_sqr() + c[1].norm_sqr()).sqrt())
+            .collect();
+        mags.sort_by(|a, b| a.total_cmp(b));
+        let p98 = mags
+            .get(mags.len() * 98 / 100)
+            .or(mags.last())
+            .copied()
+            .unwrap_or(1.0)
+            .max(1e-12);
+        let step = step / p98;
         let png = dir.join(format!("mode_{}.png", m.mode));
         let mut buf = base.clone();
         {
