@@ -28,10 +28,14 @@ gpu-driver: build
 	fi
 
 # ffmpeg reads and writes video files (tests use it on ../shared/data/tacoma_bridge.mp4);
+# headless Chromium opens the HTML reports in a test (every figure decodes, no console error);
 # the Python package is tested in a venv (Debian's python3 needs python3-venv for that).
 setup-tools:
 	@if ! command -v ffmpeg >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1; then \
 	  apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y ffmpeg; \
+	fi
+	@if ! command -v chromium >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1; then \
+	  apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y chromium; \
 	fi
 	@if ! python3 -c 'import ensurepip, venv' >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1; then \
 	  apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y python3-venv python3-pip; \

@@ -38,6 +38,7 @@ pub mod fft;
 pub mod field;
 pub mod frame;
 pub mod gpu;
+pub mod html;
 pub mod magnify;
 pub mod metrics;
 pub mod modes;

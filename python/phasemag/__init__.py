@@ -30,6 +30,7 @@ from . import _phasemag
 
 __all__ = [
     "info",
+    "modes",
     "open",
     "Recording",
     "magnify",
@@ -243,6 +244,41 @@ def sweep(output: "os.PathLike[str] | str", input: "Optional[os.PathLike[str] | 
         "report": out,
         "sweep": _read_table(os.path.join(out, "sweep.csv")),
         "fits": _read_table(os.path.join(out, "fits.csv")),
+    }
+
+
+def modes(frames: Any, output: "os.PathLike[str] | str", **options: Any) -> Dict[str, Any]:
+    """Vibration modes from video, as ``phasemag modes``: full-field phase displacement,
+    Welch spectra, bands to magnify, FDD/EFDD modes, pictures, ``report.html`` and UFF export,
+    written to the folder ``output``.
+
+    ``frames``: a path (any recording ``open`` reads), a ``Recording`` or a numpy array
+    (T, H, W[, 3]) of uint8/uint16/float32 (then give ``fps``). options (the CLI's names with
+    ``_``): fps (frames/s), roi (x, y, w, h px), grid (px, 8), points (a list of (x, y) px),
+    axis ("x", "y", "both"), level, band ((lo, hi) Hz), max_modes (10), segment (frames),
+    mm_per_px, reference_frame (0), gifs (True), magnify_modes (False: a magnified clip
+    per mode in ``output/magnified_mode_N``).
+
+    Returns ``{"output": path, "summary": {...}, "modes": {...}, "shapes": {...},
+    "bands": {...}, "points": {...}, "displacements": array}``: the tables of ``modes.csv``
+    (frequency_hz, damping_ratio, damping_half_power, mac_max_other), ``shapes.csv``,
+    ``bands.csv`` and ``points.csv`` as dicts of numpy columns, and ``displacements.npy``
+    memory-mapped: float32 (frames, measured points, 2), ``[..., 0]`` = dx, ``[..., 1]`` = dy,
+    px. Raises ``ValueError`` for parameters, ``OSError`` for files, ``RuntimeError`` for the
+    GPU, ``KeyboardInterrupt`` on Ctrl-C (nothing is left under ``output``).
+    """
+    if isinstance(frames, (str, os.PathLike)):
+        frames = open(frames)
+    out = os.fspath(output)
+    summary = json.loads(_phasemag.modes(_frames(frames), out, **options))
+    return {
+        "output": out,
+        "summary": summary,
+        "modes": _read_table(os.path.join(out, "modes.csv")),
+        "shapes": _read_table(os.path.join(out, "shapes.csv")),
+        "bands": _read_table(os.path.join(out, "bands.csv")),
+        "points": _read_table(os.path.join(out, "points.csv")),
+        "displacements": np.load(os.path.join(out, "displacements.npy"), mmap_mode="r"),
     }
 
 

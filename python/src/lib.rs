@@ -963,6 +963,95 @@ fn sweep(
     })
 }
 
+/// A frame source over the frames of a Python call (array or recording).
+struct InputSource<'a, 'b> {
+    input: &'a mut Input<'b>,
+    info: phasemag::video::SourceInfo,
+}
+
+impl phasemag::video::FrameSource for InputSource<'_, '_> {
+    fn info(&self) -> &phasemag::video::SourceInfo {
+        &self.info
+    }
+
+    fn read_frame(&mut self, index: usize) -> phasemag::Result<Frame> {
+        if index >= self.info.frames {
+            return Err(Error::param(
+                "frame index",
+                format!("frame {index} of a {}-frame input", self.info.frames),
+            ));
+        }
+        self.input.read(index)
+    }
+}
+
+/// Vibration modes of `frames` into the folder `output` (as `phasemag modes`); returns
+/// `summary.json` as text (the Python side reads the tables).
+#[pyfunction]
+#[pyo3(signature = (frames, output, fps=None, roi=None, grid=8, points=None, axis="both", level=None, band=None, max_modes=10, segment=None, mm_per_px=None, reference_frame=0, gifs=true, magnify_modes=false))]
+#[allow(clippy::too_many_arguments)]
+fn modes(
+    py: Python<'_>,
+    frames: &Bound<'_, PyAny>,
+    output: std::path::PathBuf,
+    fps: Option<f64>,
+    roi: Option<(usize, usize, usize, usize)>,
+    grid: usize,
+    points: Option<Vec<(f64, f64)>>,
+    axis: &str,
+    level: Option<usize>,
+    band: Option<(f64, f64)>,
+    max_modes: usize,
+    segment: Option<usize>,
+    mm_per_px: Option<f64>,
+    reference_frame: usize,
+    gifs: bool,
+    magnify_modes: bool,
+) -> PyResult<String> {
+    use phasemag::modes::{Axis, ModesParams};
+    let axis = match axis {
+        "x" => Axis::X,
+        "y" => Axis::Y,
+        "both" => Axis::Both,
+        a => {
+            return Err(PyValueError::new_err(format!(
+                "invalid axis: {a:?}; use \"x\", \"y\" or \"both\""
+            )))
+        }
+    };
+    let p = ModesParams {
+        roi: roi.map(|(x, y, w, h)| phasemag::track::Roi { x, y, w, h }),
+        grid,
+        points,
+        axis,
+        level,
+        band,
+        max_modes,
+        segment,
+        mm_per_px,
+        fps,
+        reference_frame,
+        gifs,
+        magnify_modes,
+    };
+    let g = gpu()?;
+    with_input(frames, |input| {
+        let (t, h, w, c) = input.dims();
+        let mut info = phasemag::video::SourceInfo::new("numpy", w, h, t, 16);
+        info.channels = c;
+        info.fps = input.fps();
+        let label = output.display().to_string();
+        interruptible(py, |cancel| {
+            let mut src = InputSource { input, info };
+            phasemag::modes::run_modes(g, &mut src, "INPUT", &output, &p, &Cancel(cancel))
+                .map(|_| ())
+        })?;
+        let path = output.join("summary.json");
+        std::fs::read_to_string(&path)
+            .map_err(|e| PyOSError::new_err(format!("{label}: cannot read summary.json: {e}")))
+    })
+}
+
 #[pymodule]
 fn _phasemag(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(info_json, m)?)?;
@@ -973,6 +1062,7 @@ fn _phasemag(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(track_points, m)?)?;
     m.add_function(wrap_pyfunction!(denoise, m)?)?;
     m.add_function(wrap_pyfunction!(sweep, m)?)?;
+    m.add_function(wrap_pyfunction!(modes, m)?)?;
     m.add_class::<Recording>()?;
     m.add_class::<Magnifier>()?;
     Ok(())

@@ -103,6 +103,10 @@ pub struct ModesParams {
     pub reference_frame: usize,
     /// Animated GIF per mode (true).
     pub gifs: bool,
+    /// Also magnify the recording once per mode (`magnified_mode_N/`, 16-bit PNG frames):
+    /// Butterworth band ±max(one line, 2ζf) around the mode, α from the Eq. 20 bound with
+    /// ε = 0.5 (false).
+    pub magnify_modes: bool,
 }
 
 impl Default for ModesParams {
@@ -120,6 +124,7 @@ impl Default for ModesParams {
             fps: None,
             reference_frame: 0,
             gifs: true,
+            magnify_modes: false,
         }
     }
 }
@@ -595,23 +600,13 @@ pub fn run_modes(
             density: pk.value,
         })
         .collect();
-    // α per band from the Eq. 20 bound with ε = 0.5: λ' the measurement level's wavelength
-    // (4 · 2^L px), δ' the largest channel's peak-to-peak in the band (2√2 × its RMS).
-    let wavelength = 4.0 * (1u64 << level) as f64;
+    // α per band from the Eq. 20 bound with ε = 0.5 (see `bound_alpha`).
     let commands = bands
         .iter()
         .map(|b| {
-            let (a, z) = (((b.low_hz / df).ceil() as usize).max(lo), ((b.high_hz / df).floor() as usize).min(hi));
-            let rms = psd
-                .iter()
-                .map(|ch| (ch[a..=z.max(a)].iter().sum::<f64>() * df).sqrt())
-                .fold(0.0, f64::max);
-            let p2p = 2.0 * std::f64::consts::SQRT_2 * rms;
-            let alpha = if p2p > 0.0 {
-                (0.5 * wavelength / (2.0 * p2p)).floor().clamp(1.0, 100.0)
-            } else {
-                100.0
-            };
+            let a = ((b.low_hz / df).ceil() as usize).max(lo);
+            let z = ((b.high_hz / df).floor() as usize).min(hi);
+            let alpha = bound_alpha(&psd, a, z, df, level);
             format!(
                 "phasemag magnify {input} -o magnified-{:.1}hz --alpha {alpha} --band {:.3},{:.3} --fps {fps}",
                 b.frequency_hz, b.low_hz, b.high_hz
@@ -641,11 +636,81 @@ pub fn run_modes(
         seconds: 0.0,
     };
     drop(field);
-    write::write_all(&dir, &result, &reference, p, input, observer)?;
+    if p.magnify_modes {
+        magnify_modes(gpu, &fft, source, &dir, &result, observer)?;
+    }
     result.seconds = t0.elapsed().as_secs_f64();
+    write::write_all(&dir, &result, &reference, p, input, observer)?;
     write::write_summary(&dir, &result)?;
     staging.commit()?;
     Ok(result)
+}
+
+/// α from the Eq. 20 bound with ε = 0.5 for motion in lines `a..=z`: λ' the measurement
+/// level's wavelength (4 · 2^L px), δ' the largest channel's peak-to-peak in the band (2√2 × its
+/// RMS), clamped to 1..=100.
+fn bound_alpha(psd: &[Vec<f64>], a: usize, z: usize, df: f64, level: usize) -> f64 {
+    let wavelength = 4.0 * (1u64 << level) as f64;
+    let rms = psd
+        .iter()
+        .map(|ch| (ch[a..=z.max(a)].iter().sum::<f64>() * df).sqrt())
+        .fold(0.0, f64::max);
+    let p2p = 2.0 * std::f64::consts::SQRT_2 * rms;
+    if p2p > 0.0 {
+        (0.5 * wavelength / (2.0 * p2p)).floor().clamp(1.0, 100.0)
+    } else {
+        100.0
+    }
+}
+
+/// One magnified clip per mode into `dir/magnified_mode_N/` (see [`ModesParams::magnify_modes`]).
+fn magnify_modes(
+    gpu: &Gpu,
+    fft: &FftEngine,
+    source: &mut dyn FrameSource,
+    dir: &Path,
+    r: &ModesResult,
+    observer: &dyn Observer,
+) -> Result<()> {
+    use crate::magnify::{MagnifyParams, Temporal};
+    let df = r.resolution_hz;
+    let nyq = r.fps / 2.0;
+    let lines = r.frequencies_hz.len();
+    for m in &r.modes {
+        let zeta = m.damping_ratio.or(m.damping_half_power).unwrap_or(0.02);
+        let half = df.max(2.0 * zeta * m.frequency_hz);
+        let band = (
+            (m.frequency_hz - half).max(0.25 * df),
+            (m.frequency_hz + half).min(0.98 * nyq),
+        );
+        let a = ((band.0 / df).ceil() as usize).min(lines - 1);
+        let z = ((band.1 / df).floor() as usize).min(lines - 1);
+        let alpha = bound_alpha(&r.densities, a, z, df, r.level);
+        let mut params = MagnifyParams::new(alpha, band, r.fps);
+        params.temporal = Temporal::Butterworth { order: 2 };
+        let job = crate::magnify::driver::MagnifyJob::new(params);
+        let out = dir.join(format!("magnified_mode_{}", m.mode));
+        let opts = crate::video::writer::SinkOptions {
+            fps: Some(r.fps),
+            ..Default::default()
+        };
+        let mut sink = crate::video::writer::create_sink(&out, &opts)?;
+        observer.message(&format!(
+            "magnifying mode {} ({:.3} Hz): α {alpha}, band {:.3}-{:.3} Hz",
+            m.mode, m.frequency_hz, band.0, band.1
+        ));
+        crate::magnify::driver::magnify_frames(
+            gpu,
+            fft,
+            &job,
+            r.frames,
+            |t| source.read_frame(t),
+            |_, _, f| sink.write_frame(&f),
+            observer,
+        )?;
+        sink.finish()?;
+    }
+    Ok(())
 }
 
 /// Shape per point from a first singular vector over `comps`: unit largest component

@@ -12,7 +12,6 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use base64::Engine as _;
 use plotters::prelude::*;
 use rustfft::num_complex::Complex;
 
@@ -108,12 +107,14 @@ pub fn pictures(
         ));
     }
     let svd = dir.join("svd.png");
-    plots::line_plot(
+    plots::line_plot_headroom(
         &svd,
+        plots::DEFAULT_SIZE,
         "Singular values of the cross-spectral matrix",
         "frequency (Hz)",
         "log10 density (px²/Hz)",
         &series,
+        0.45,
     )
     .map_err(|e| perr(&svd, e))?;
     plots::ensure_font().map_err(|e| perr(&svd, e))?;
@@ -242,33 +243,23 @@ fn write_gif(
     Ok(())
 }
 
-fn data_uri(path: &Path, mime: &str) -> Result<String> {
-    let b = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    Ok(format!(
-        "data:{mime};base64,{}",
-        base64::engine::general_purpose::STANDARD.encode(b)
-    ))
+fn data_uri(path: &Path, _mime: &str) -> Result<String> {
+    crate::html::data_uri(path)
 }
 
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
+    crate::html::escape(s)
 }
 
-/// `report.html`: one self-contained page (figures embedded), tables and the commands.
+/// `report.html`: one self-contained page (figures embedded), tables and the commands; a
+/// line of script marks `<body data-images="N images, B broken">` once the page has loaded
+/// (what the browser test reads).
 pub fn html(dir: &Path, r: &ModesResult, p: &ModesParams, input: &str) -> Result<()> {
     let mut h = String::new();
-    let _ = write!(
-        h,
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>phasemag modes: {}</title>\n<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}}table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #bbb;padding:3px 8px;text-align:right}}th{{background:#eee}}code,pre{{background:#f4f4f4;padding:2px 4px}}pre{{padding:8px;overflow-x:auto}}img{{max-width:100%;border:1px solid #ccc}}figure{{display:inline-block;margin:0.5em}}</style></head><body>\n",
-        esc(input)
-    );
     let _ = writeln!(h, "<h1>Vibration modes of {}</h1>", esc(input));
     let _ = writeln!(
         h,
-        "<p>{} frames at {} frames/s; {} of {} points measured at pyramid level {} ({} channels); Welch segments of {} frames ({} averaged, {:.4} Hz lines); band {:.3}–{:.3} Hz. Analysis took {:.1} s.</p>",
+        "<p>{} frames at {} frames/s; {} of {} points measured at pyramid level {} ({} channels); Welch segments of {} frames ({} averaged, {:.4} Hz lines); band {:.3}–{:.3} Hz. The analysis took {:.1} s before the pictures.</p>",
         r.frames, r.fps, r.measured.len(), r.points.len(), r.level, r.channels, r.segment, r.segments, r.resolution_hz, r.band_hz.0, r.band_hz.1, r.seconds
     );
     let _ = writeln!(
@@ -347,7 +338,9 @@ pub fn html(dir: &Path, r: &ModesResult, p: &ModesParams, input: &str) -> Result
         h.push_str(&esc(c));
         h.push('\n');
     }
-    h.push_str("</pre>\n<p>Files: points.csv, displacements.npy, spectrum.csv, bands.csv, modes.csv, shapes.csv, geometry.uff, displacements.uff, spectra.uff, modes.uff, summary.json.</p>\n</body></html>\n");
+    h.push_str("</pre>\n");
+    h.push_str("<p>Files: points.csv, displacements.npy, spectrum.csv, bands.csv, modes.csv, shapes.csv, geometry.uff, displacements.uff, spectra.uff, modes.uff, summary.json.</p>\n");
+    let page = crate::html::page(&format!("phasemag modes: {input}"), &h);
     let path = dir.join("report.html");
-    std::fs::write(&path, h).map_err(|e| Error::io(&path, e))
+    std::fs::write(&path, page).map_err(|e| Error::io(&path, e))
 }

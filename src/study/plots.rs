@@ -454,6 +454,20 @@ pub fn line_plot_sized(
     y_label: &str,
     series: &[Series],
 ) -> Result<(), String> {
+    line_plot_headroom(path, size, title, x_label, y_label, series, 0.0)
+}
+
+/// Like [`line_plot_sized`], with `headroom` (a fraction of the data's y span) added above the
+/// data so the legend does not cover peaks that reach every corner.
+pub fn line_plot_headroom(
+    path: &Path,
+    size: (u32, u32),
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    headroom: f64,
+) -> Result<(), String> {
     ensure_font()?;
     if series.is_empty() {
         return Err("plots: line_plot needs at least one series".into());
@@ -486,7 +500,7 @@ pub fn line_plot_sized(
     };
     let (y0, y1) = {
         let (a, b) = fold(|p| p.1);
-        padded_range(a, b, 0.05)
+        padded_range(a, b + headroom.max(0.0) * (b - a), 0.05)
     };
 
     let mut canvas = Canvas::new(size.0, size.1)?;

@@ -469,6 +469,10 @@ pub fn write_report(
     let md = report_markdown(r, notes, &delta_e);
     write_atomic(&dir.join("report.md"), md.as_bytes())?;
     written.push("report.md".into());
+    // The same report as one self-contained page (figures embedded).
+    let html = crate::html::markdown_page("phasemag sweep report", &md, dir)?;
+    write_atomic(&dir.join("report.html"), html.as_bytes())?;
+    written.push("report.html".into());
     Ok(written)
 }
 

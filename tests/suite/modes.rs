@@ -168,6 +168,7 @@ fn cantilever_modes_match_the_truth() {
         "no more and no fewer modes than the clip has: {r}"
     );
     check_outputs(&out, &r);
+    browser_check(&out.join("report.html"), &dir.path().join("report.png"));
     let (yc, half) = (p.height as f64 / 2.0, src.thickness() / 2.0);
     let (x0, len) = src.span();
     for (m, truth) in r.modes.iter().zip(&p.modes) {
@@ -217,6 +218,71 @@ fn cantilever_modes_match_the_truth() {
             "mode {} damping {z}",
             m.mode
         );
+    }
+}
+
+/// Open `report.html` in headless Chromium (Debian `chromium`; `make test` installs it):
+/// every image decodes (the page's own load check) and the console shows no error. Skips,
+/// saying so, where Chromium is missing. A screenshot goes to `shot` (and to
+/// `$PHASEMAG_REPORT_SHOT` when set, to look at).
+pub fn browser_check(report: &Path, shot: &Path) {
+    let Some(chromium) = ["chromium", "chromium-browser"].into_iter().find(|c| {
+        std::process::Command::new(c)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    }) else {
+        eprintln!("SKIPPED browser check: no chromium (apt-get install chromium)");
+        return;
+    };
+    let profile = tempfile::tempdir().unwrap();
+    let url = format!("file://{}", report.canonicalize().unwrap().display());
+    let run = |extra: &[String]| {
+        let o = std::process::Command::new(chromium)
+            .args([
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-quic",
+                "--no-first-run",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--enable-logging=stderr",
+                "--v=0",
+                "--virtual-time-budget=5000",
+            ])
+            .arg(format!("--user-data-dir={}", profile.path().display()))
+            .args(extra)
+            .arg(&url)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (
+            String::from_utf8_lossy(&o.stdout).to_string(),
+            String::from_utf8_lossy(&o.stderr).to_string(),
+        )
+    };
+    let (dom, log) = run(&["--dump-dom".into()]);
+    let n_img = dom.matches("<img").count();
+    assert!(n_img >= 2, "{n_img} images in the page");
+    assert!(
+        dom.contains(&format!("data-images=\"{n_img} images, 0 broken\"")),
+        "images did not all decode: {}",
+        dom.lines().find(|l| l.contains("<body")).unwrap_or("")
+    );
+    let errors: Vec<&str> = log
+        .lines()
+        .filter(|l| l.contains("CONSOLE") && (l.contains("ERROR") || l.contains("Uncaught")))
+        .collect();
+    assert!(errors.is_empty(), "console errors: {errors:?}");
+    run(&[
+        format!("--screenshot={}", shot.display()),
+        "--window-size=1200,2600".into(),
+    ]);
+    assert!(shot.is_file());
+    if let Ok(keep) = std::env::var("PHASEMAG_REPORT_SHOT") {
+        std::fs::copy(shot, keep).unwrap();
     }
 }
 

@@ -70,6 +70,12 @@ fn reduced_sweep_writes_a_consistent_report() {
         md.contains("1.221") && md.contains("Findings"),
         "report lacks the paper's Table 2"
     );
+    // report.html beside it: the same report, self-contained (every figure embedded).
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    let figures = md.matches("![").count();
+    assert!(figures >= 5 && html.matches("src=\"data:image/png;base64,").count() == figures);
+    assert!(html.contains("Findings") && html.contains("<table>"));
+    crate::modes::browser_check(&out.join("report.html"), &tmp.path().join("sweep.png"));
 
     // Recompute ψ and R² from sweep.csv.
     let text = std::fs::read_to_string(out.join("sweep.csv")).unwrap();

@@ -285,6 +285,10 @@ pub struct ModesCmd {
     /// Skip the animated GIF per mode.
     #[arg(long)]
     pub no_gifs: bool,
+    /// Also magnify the recording once per mode (magnified_mode_N/, 16-bit PNG frames; band
+    /// around the mode, α from the Eq. 20 bound with ε = 0.5).
+    #[arg(long)]
+    pub magnify_modes: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,

@@ -298,6 +298,7 @@ fn modes_cmd(c: &ModesCmd) -> Result<()> {
         fps: c.fps,
         reference_frame: c.reference_frame,
         gifs: !c.no_gifs,
+        magnify_modes: c.magnify_modes,
         ..Default::default()
     };
     if let Some(path) = &c.points {
