@@ -107,19 +107,21 @@ def test_python_modes_equals_the_cli(modes_dir, tmp_path):
     """phasemag.modes on the same clip gives the CLI's modes, shapes and displacements."""
     phasemag = pytest.importorskip("phasemag")
     clip = modes_dir.parent / "cantilever"
-    r = phasemag.modes(clip, tmp_path / "py", fps=100, gifs=False)
+    r = phasemag.modes(clip, tmp_path / "py", fps=100, gifs=False, magnify_modes=True)
     cli_modes = rows(modes_dir / "modes.csv")
     assert len(r["modes"]["frequency_hz"]) == len(cli_modes) >= 1
     assert np.allclose(r["modes"]["frequency_hz"], [float(m["frequency_hz"]) for m in cli_modes])
-    assert np.array_equal(np.asarray(r["displacements"]), np.load(modes_dir / "displacements.npy"))
+    cli_disp = np.load(modes_dir / "displacements.npy")
+    assert np.array_equal(np.asarray(r["displacements"]), cli_disp)
     assert r["summary"]["segment"] == 64 and r["summary"]["frames"] == 400
-    # A numpy array in (its frames as float32), fps given.
-    stack = np.stack([f for f in phasemag.open(clip)]).astype(np.float32)
-    a = phasemag.modes(stack, tmp_path / "arr", fps=100, gifs=False, magnify_modes=True)
-    assert np.allclose(a["modes"]["frequency_hz"], r["modes"]["frequency_hz"], rtol=1e-6)
     # One magnified clip per mode, every frame, readable.
-    mag = phasemag.open(tmp_path / "arr" / "magnified_mode_1")
+    mag = phasemag.open(tmp_path / "py" / "magnified_mode_1")
     assert len(mag) == 400 and tuple(mag.shape)[:2] == (96, 256)
+    # A numpy array in (the first 128 frames as float32, fps given): the same field.
+    rec = phasemag.open(clip)
+    stack = np.stack([rec[i] for i in range(128)]).astype(np.float32)
+    a = phasemag.modes(stack, tmp_path / "arr", fps=100, segment=32, gifs=False)
+    assert np.array_equal(np.asarray(a["displacements"]), cli_disp[:128])
     with pytest.raises(ValueError, match="Nyquist"):
         phasemag.modes(stack, tmp_path / "bad", fps=100, band=(60.0, 70.0))
     assert not (tmp_path / "bad").exists()

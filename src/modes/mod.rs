@@ -495,6 +495,9 @@ pub fn run_modes(
     let mut buf = vec![0u8; nch * 8];
     let mut a = vec![Complex::new(0.0, 0.0); nch * k];
     for l in lo..=hi {
+        if observer.cancelled() {
+            return Err(Error::Cancelled);
+        }
         let scale = (spectrum::density_scale(l, seg, fps, u) / k as f64).sqrt();
         for seg_k in 0..k {
             let off = ((seg_k * nl + (l - lo)) * nch * 8) as u64;

@@ -322,7 +322,8 @@ pub fn write_cantilever(dir: &Path, p: &CantileverParams) -> Result<()> {
     crate::util::write_atomic(&out.join("truth.csv"), csv.as_bytes())?;
     let (x0, l) = src.span();
     let meta = serde_json::json!({
-        "generator": "phasemag synth --scene cantilever",
+        "generator": "phasemag synth-cantilever",
+        "fps": p.fps,
         "params": p,
         "clamp_x_px": x0,
         "length_px": l,
