@@ -177,12 +177,8 @@ pub fn efdd<'a>(
             let t = (j - 1) as f64 + r[j - 1] / (r[j - 1] - r[j]);
             crossings.push(t * dt);
             // The extremum between this crossing and the previous one.
-            if !crossings.is_empty() && last > 0 {
-                let (k, v) = (last..j)
-                    .map(|k| (k, r[k].abs()))
-                    .max_by(|a, b| a.1.total_cmp(&b.1))
-                    .unwrap_or((last, 0.0));
-                let _ = k;
+            if last > 0 {
+                let v = r[last..j].iter().map(|x| x.abs()).fold(0.0, f64::max);
                 extrema.push((crossings.len() - 1, v / r0.abs()));
             }
             last = j;
