@@ -129,6 +129,12 @@ impl Default for ModesParams {
     }
 }
 
+/// A damping ratio as a percentage ("–" when there is none).
+pub(crate) fn percent(v: Option<f64>) -> String {
+    v.map(|z| format!("{:.2} %", 100.0 * z))
+        .unwrap_or_else(|| "–".into())
+}
+
 /// One identified mode.
 #[derive(Clone, Debug, Serialize)]
 pub struct Mode {
@@ -225,17 +231,13 @@ impl std::fmt::Display for ModesResult {
             self.resolution_hz
         )?;
         for m in &self.modes {
-            let z = |v: Option<f64>| {
-                v.map(|z| format!("{:.2} %", 100.0 * z))
-                    .unwrap_or_else(|| "–".into())
-            };
             writeln!(
                 f,
                 "mode {}: {:.4} Hz, damping {} (half-power {}), max MAC with another mode {:.3}",
                 m.mode,
                 m.frequency_hz,
-                z(m.damping_ratio),
-                z(m.damping_half_power),
+                percent(m.damping_ratio),
+                percent(m.damping_half_power),
                 m.mac_max_other
             )?;
         }

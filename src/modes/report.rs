@@ -18,6 +18,7 @@ use rustfft::num_complex::Complex;
 use super::{ModesParams, ModesResult};
 use crate::error::{Error, Result};
 use crate::frame::Frame;
+use crate::html::{data_uri, escape as esc};
 use crate::observe::Observer;
 use crate::study::plots::{self, Series, Style};
 
@@ -165,9 +166,7 @@ pub fn pictures(
                 "mode {}: {:.3} Hz, ζ {}",
                 m.mode,
                 m.frequency_hz,
-                m.damping_ratio
-                    .map(|z| format!("{:.2} %", 100.0 * z))
-                    .unwrap_or_else(|| "–".into())
+                super::percent(m.damping_ratio)
             );
             root.draw(&Text::new(
                 title,
@@ -243,14 +242,6 @@ fn write_gif(
     Ok(())
 }
 
-fn data_uri(path: &Path, _mime: &str) -> Result<String> {
-    crate::html::data_uri(path)
-}
-
-fn esc(s: &str) -> String {
-    crate::html::escape(s)
-}
-
 /// `report.html`: one self-contained page (figures embedded), tables and the commands; a
 /// line of script marks `<body data-images="N images, B broken">` once the page has loaded
 /// (what the browser test reads).
@@ -265,21 +256,17 @@ pub fn html(dir: &Path, r: &ModesResult, p: &ModesParams, input: &str) -> Result
     let _ = writeln!(
         h,
         "<h2>Spectrum</h2><img alt=\"singular values\" src=\"{}\">",
-        data_uri(&dir.join("svd.png"), "image/png")?
+        data_uri(&dir.join("svd.png"))?
     );
     h.push_str("<h2>Modes</h2>\n<table><tr><th>mode</th><th>frequency (Hz)</th><th>damping ratio (EFDD)</th><th>damping ratio (half-power)</th><th>max MAC with another mode</th></tr>\n");
-    let pct = |v: Option<f64>| {
-        v.map(|z| format!("{:.2} %", 100.0 * z))
-            .unwrap_or_else(|| "–".into())
-    };
     for m in &r.modes {
         let _ = writeln!(
             h,
             "<tr><td>{}</td><td>{:.4}</td><td>{}</td><td>{}</td><td>{:.3}</td></tr>",
             m.mode,
             m.frequency_hz,
-            pct(m.damping_ratio),
-            pct(m.damping_half_power),
+            super::percent(m.damping_ratio),
+            super::percent(m.damping_half_power),
             m.mac_max_other
         );
     }
@@ -292,14 +279,14 @@ pub fn html(dir: &Path, r: &ModesResult, p: &ModesParams, input: &str) -> Result
             h,
             "<figure><img alt=\"mode {0} shape\" src=\"{1}\"><figcaption>mode {0}: shape (arrows: in-phase part; colour: phase)</figcaption></figure>",
             m.mode,
-            data_uri(&dir.join(format!("mode_{}.png", m.mode)), "image/png")?
+            data_uri(&dir.join(format!("mode_{}.png", m.mode)))?
         );
         if p.gifs {
             let _ = write!(
                 h,
                 "<figure><img alt=\"mode {0} animation\" src=\"{1}\"><figcaption>mode {0}: one cycle</figcaption></figure>",
                 m.mode,
-                data_uri(&dir.join(format!("mode_{}.gif", m.mode)), "image/gif")?
+                data_uri(&dir.join(format!("mode_{}.gif", m.mode)))?
             );
         }
         h.push('\n');
