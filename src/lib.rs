@@ -39,6 +39,7 @@ pub mod field;
 pub mod frame;
 pub mod gpu;
 pub mod html;
+pub mod lagrangian;
 pub mod magnify;
 pub mod metrics;
 pub mod modes;

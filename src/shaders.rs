@@ -40,6 +40,8 @@ pub const BLUR: &str = include_str!("../shaders/phase/blur.wgsl");
 pub const PHASE_TRACK: &str = include_str!("../shaders/phase_track.wgsl");
 /// Phase-based displacement sums in a window around each of many points.
 pub const PHASE_FIELD: &str = include_str!("../shaders/phase_field.wgsl");
+/// Lagrangian magnification's render (`lagrangian_warp.wgsl`).
+pub const LAGRANGIAN_WARP: &str = include_str!("../shaders/lagrangian_warp.wgsl");
 
 /// A `const` value to prepend.
 #[derive(Clone, Debug)]

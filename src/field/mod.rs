@@ -413,6 +413,14 @@ impl<'g> PhaseField<'g> {
         self.level
     }
 
+    /// Forget the previous frames' estimates (the next frame starts from zero, as the first
+    /// does).
+    pub fn reset_history(&mut self) {
+        self.prev.iter_mut().for_each(|v| *v = [0.0; 2]);
+        self.prev2.iter_mut().for_each(|v| *v = [0.0; 2]);
+        self.frames = 0;
+    }
+
     fn sums(&self, groups: &[&FieldGroup], est: &[[f64; 2]]) -> Result<Vec<[f64; 5]>> {
         let host: Vec<[f32; 4]> = self
             .active
@@ -448,6 +456,18 @@ impl<'g> PhaseField<'g> {
     /// Displacements `(dx, dy)` (frame px) of the measured points in `frame` against the
     /// reference (see [`Self::active`] for the order).
     pub fn measure(&mut self, frame: &Frame) -> Result<Vec<[f64; 2]>> {
+        Ok(self.measure_with_information(frame)?.0)
+    }
+
+    /// [`Self::measure`] and, per measured point, the information matrix of its last solve,
+    /// `[Σ w gx², Σ w gx gy, Σ w gy²]` (`w = |c_r| |c|` in squared fractions of full scale, `g`
+    /// rad per frame px): the inverse covariance of `(dx, dy)` up to the phase noise variance,
+    /// so its Schur complements say how well each component is determined (an edge fixes only
+    /// its normal component).
+    pub fn measure_with_information(
+        &mut self,
+        frame: &Frame,
+    ) -> Result<(Vec<[f64; 2]>, Vec<[f64; 3]>)> {
         if frame.width != self.width || frame.height != self.height {
             return Err(Error::param(
                 "frame",
@@ -478,12 +498,14 @@ impl<'g> PhaseField<'g> {
             .iter()
             .filter(|g| g.level == self.level)
             .collect();
+        let mut info = vec![[0.0f64; 3]; est.len()];
         for stage in [&coarse, &fine, &fine] {
             if stage.is_empty() {
                 continue;
             }
             let m = self.sums(stage, &est)?;
-            for (e, m) in est.iter_mut().zip(m) {
+            for ((e, m), i) in est.iter_mut().zip(m).zip(info.iter_mut()) {
+                *i = [m[0], m[1], m[2]];
                 if let Some(d) = crate::track::phase::solve(m, (e[0], e[1])) {
                     *e = [d.0, d.1];
                 }
@@ -491,7 +513,7 @@ impl<'g> PhaseField<'g> {
         }
         self.prev2 = std::mem::replace(&mut self.prev, est.clone());
         self.frames += 1;
-        Ok(est)
+        Ok((est, info))
     }
 }
 

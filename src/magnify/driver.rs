@@ -194,25 +194,50 @@ pub fn magnify_recording(
     })?;
     job.params.validate()?;
     let fft = FftEngine::new(gpu);
-    let plan = Magnifier::plan(
-        gpu,
-        &fft,
-        info.height,
-        info.width,
-        &job.params,
-        info.frames,
-        &job.engine,
-    )?;
-    observer.message(&format!(
-        "{}×{}, {} frames at {} fps on {}; device memory {:.0} MiB (temporal state {:.0} MiB)",
-        info.width,
-        info.height,
-        info.frames,
-        job.params.fps,
-        gpu.summary().adapter,
-        plan.memory.total as f64 / 1048576.0,
-        plan.memory.temporal_state as f64 / 1048576.0
-    ));
+    let device_bytes = match job.params.magnification {
+        super::Magnification::Eulerian => {
+            let plan = Magnifier::plan(
+                gpu,
+                &fft,
+                info.height,
+                info.width,
+                &job.params,
+                info.frames,
+                &job.engine,
+            )?;
+            observer.message(&format!(
+                "{}×{}, {} frames at {} fps on {}; device memory {:.0} MiB (temporal state {:.0} MiB)",
+                info.width,
+                info.height,
+                info.frames,
+                job.params.fps,
+                gpu.summary().adapter,
+                plan.memory.total as f64 / 1048576.0,
+                plan.memory.temporal_state as f64 / 1048576.0
+            ));
+            plan.memory.total
+        }
+        super::Magnification::Lagrangian(spec) => {
+            let plan = crate::lagrangian::LagrangianPlan::new(
+                info.width,
+                info.height,
+                info.channels,
+                &job.params,
+                &spec,
+                info.frames,
+            )?;
+            observer.message(&format!(
+                "{}×{}, {} frames at {} fps on {}; Lagrangian render memory {:.0} MiB",
+                info.width,
+                info.height,
+                info.frames,
+                job.params.fps,
+                gpu.summary().adapter,
+                plan.render_bytes as f64 / 1048576.0
+            ));
+            plan.render_bytes
+        }
+    };
     let range = job.range.clone().unwrap_or(0..info.frames);
     let params = job_params(input, &info, &job, &range)?;
     let video = crate::video::writer::OutputFormat::from_path(output)?.is_video();
@@ -237,7 +262,7 @@ pub fn magnify_recording(
                     height: info.height,
                     frames: 0,
                     fps: job.params.fps,
-                    device_bytes: plan.memory.total,
+                    device_bytes,
                     times: MagnifyTimes::default(),
                 });
             }
@@ -291,7 +316,7 @@ pub fn magnify_recording(
         height: info.height,
         frames: range.end - start,
         fps: job.params.fps,
-        device_bytes: plan.memory.total,
+        device_bytes,
         times,
     })
 }
@@ -424,6 +449,9 @@ pub fn magnify_frames(
     }
     let reference = read(params.reference)?;
     let (w, h) = (reference.width, reference.height);
+    if let super::Magnification::Lagrangian(_) = params.magnification {
+        return magnify_lagrangian(gpu, fft, job, frames, &reference, read, write, observer, start);
+    }
     let plan = Magnifier::plan(gpu, fft, h, w, params, frames, &job.engine)?;
     if plan.ideal_passes.len() > 1 {
         let passes = plan.ideal_passes.len();
@@ -542,6 +570,121 @@ pub fn magnify_frames(
         decode_s: decode.secs(),
         gpu_s: on_gpu.secs(),
         encode_s: encode.secs(),
+        total_s: start.elapsed().as_secs_f64(),
+        frames_read,
+    })
+}
+
+/// [`magnify_frames`] for Lagrangian magnification ([`crate::lagrangian`]): the ideal filter
+/// measures the field of every frame first, then renders the range; Butterworth measures,
+/// filters and renders each frame once (from the warm-up's start).
+#[allow(clippy::too_many_arguments)]
+fn magnify_lagrangian(
+    gpu: &Gpu,
+    fft: &FftEngine,
+    job: &MagnifyJob,
+    frames: usize,
+    reference: &Frame,
+    mut read: impl FnMut(usize) -> Result<Frame>,
+    mut write: impl FnMut(usize, usize, Frame) -> Result<()>,
+    observer: &dyn Observer,
+    start: std::time::Instant,
+) -> Result<MagnifyTimes> {
+    let params = &job.params;
+    let range = job.range.clone().unwrap_or(0..frames);
+    let (w, h) = (reference.width, reference.height);
+    let den = match &job.denoise {
+        Denoise::None => None,
+        _ if reference.channels != 1 => {
+            return Err(Error::param(
+                "denoise",
+                "Lagrangian magnification enhances grey recordings only; drop --denoise or convert to grey",
+            ))
+        }
+        m => {
+            let d = crate::denoise::Denoiser::new(gpu, h, w, m)?;
+            let i = gpu.buffer("denoise in", (w * h * 4) as u64)?;
+            let o = gpu.buffer("denoise out", (w * h * 4) as u64)?;
+            let b = d.bind(gpu, &i, &o)?;
+            Some((b, i, o))
+        }
+    };
+    let mut lag = crate::lagrangian::LagrangianMagnifier::new(gpu, fft, reference, params, frames)?;
+    observer.message(&format!(
+        "Lagrangian: {}×{} field nodes every {} px at level {}, {} measured; host history {:.0} MiB",
+        lag.plan().grid.cols,
+        lag.plan().grid.rows,
+        lag.plan().grid.step,
+        lag.level(),
+        lag.confidence().iter().filter(|c| **c != [0.0; 2]).count(),
+        lag.plan().history_bytes as f64 / 1048576.0
+    ));
+    let setup_s = start.elapsed().as_secs_f64();
+    let (mut decode_s, mut gpu_s, mut encode_s, mut frames_read) = (0.0, 0.0, 0.0, 0);
+    let check = |f: &Frame, t: usize| -> Result<()> {
+        if f.width != w || f.height != h || f.channels != reference.channels {
+            return Err(Error::param(
+                "input",
+                format!(
+                    "frame {t} is {}×{}×{}, frame {} is {w}×{h}×{}",
+                    f.width, f.height, f.channels, params.reference, reference.channels
+                ),
+            ));
+        }
+        Ok(())
+    };
+    let first = if lag.needs_analysis() {
+        let pb = Progress::new(observer, "measuring the field", frames as u64);
+        for t in 0..frames {
+            if observer.cancelled() {
+                return Err(Error::Cancelled);
+            }
+            let t0 = std::time::Instant::now();
+            let f = read(t)?;
+            check(&f, t)?;
+            let t1 = std::time::Instant::now();
+            lag.analyse(t, &f)?;
+            decode_s += (t1 - t0).as_secs_f64();
+            gpu_s += t1.elapsed().as_secs_f64();
+            frames_read += 1;
+            pb.inc();
+        }
+        range.start
+    } else {
+        range.start - job.warmup.min(range.start)
+    };
+    let pb = Progress::new(observer, "magnifying", (range.end - first) as u64);
+    for t in first..range.end {
+        if observer.cancelled() {
+            return Err(Error::Cancelled);
+        }
+        let t0 = std::time::Instant::now();
+        let f = read(t)?;
+        check(&f, t)?;
+        let t1 = std::time::Instant::now();
+        let outs = lag.push(t, &f)?;
+        let t2 = std::time::Instant::now();
+        decode_s += (t1 - t0).as_secs_f64();
+        gpu_s += (t2 - t1).as_secs_f64();
+        frames_read += 1;
+        if t >= range.start {
+            for (a, mut out) in outs.into_iter().enumerate() {
+                if let Some((b, i, o)) = &den {
+                    gpu.write(i, 0, &out.data);
+                    b.run(gpu)?;
+                    out.data = gpu.read(o, 0, w * h)?;
+                }
+                write(t, a, out)?;
+            }
+        }
+        encode_s += t2.elapsed().as_secs_f64();
+        pb.inc();
+    }
+    Ok(MagnifyTimes {
+        setup_s,
+        decode_s,
+        gpu_s,
+        encode_s,
         total_s: start.elapsed().as_secs_f64(),
         frames_read,
     })

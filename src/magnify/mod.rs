@@ -52,6 +52,29 @@ pub enum Temporal {
     },
 }
 
+/// How motion is magnified.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[serde(rename_all = "kebab-case", tag = "method")]
+pub enum Magnification {
+    /// The paper's: amplify the band-passed phase of every sub-band (the sub-band envelopes
+    /// stay where they are, hence the Eq. 19 bound).
+    #[default]
+    Eulerian,
+    /// Measure the displacement field, band-pass it, and move the content by α times the
+    /// band-passed field ([`crate::lagrangian`]).
+    Lagrangian(crate::lagrangian::FieldSpec),
+}
+
+impl Magnification {
+    /// Name on the command line and in tables.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Magnification::Eulerian => "eulerian",
+            Magnification::Lagrangian(_) => "lagrangian",
+        }
+    }
+}
+
 /// Everything that defines a magnification.
 #[derive(Clone, Debug, Serialize)]
 pub struct MagnifyParams {
@@ -78,6 +101,8 @@ pub struct MagnifyParams {
     pub state_budget_bytes: u64,
     /// Storage of the Butterworth state (f16 halves its memory and traffic).
     pub state_precision: StatePrecision,
+    /// Eulerian (phase, the paper's) or Lagrangian (displacement field) magnification.
+    pub magnification: Magnification,
 }
 
 impl MagnifyParams {
@@ -95,6 +120,7 @@ impl MagnifyParams {
             keep_highpass: false,
             state_budget_bytes: 2 << 30,
             state_precision: StatePrecision::F32,
+            magnification: Magnification::Eulerian,
         }
     }
 
@@ -142,6 +168,9 @@ impl MagnifyParams {
             if !(1..=10).contains(&order) {
                 return Err(Error::param("order", format!("must be 1..10, got {order}")));
             }
+        }
+        if let Magnification::Lagrangian(spec) = &self.magnification {
+            spec.validate()?;
         }
         if self.state_precision == StatePrecision::F16 && self.temporal == Temporal::Ideal {
             return Err(Error::param(

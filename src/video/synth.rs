@@ -17,6 +17,11 @@
 //!   of [`TEXTURE_TERMS`] (wavelengths 17–53 px, amplitudes summing to 0.15, so `T ∈
 //!   [0.05, 0.35]`). Each term is separable, so its integral over pixel ∩ square is the product
 //!   of two closed-form 1-D integrals of a cosine: the textured rendering is exact too.
+//! * Background texture (`background_texture: true`): the background is static (frame
+//!   coordinates `(x, y)`), `B(x, y) = bg + Σ_m b_m cos(2π x / λx_m + φx_m) cos(2π y / λy_m +
+//!   φy_m)` with the four terms of [`BACKGROUND_TERMS`] (wavelengths 13–43 px, amplitudes
+//!   summing to 0.1, so `B ∈ [0.7, 0.9]`), integrated exactly over each pixel minus its part
+//!   under the square.
 //! * Quantisation: level `= x · (2^bits − 1) + σ · N(0, 1)`, rounded to the nearest integer and
 //!   clamped to `[0, 2^bits − 1]` (noise is added before quantising; `σ` is in grey levels of the
 //!   output depth). 8-bit output is `round(255 x)`: edge pixels take one of 154 levels between
@@ -48,6 +53,14 @@ pub const TEXTURE_TERMS: [(f64, f64, f64, f64, f64); 4] = [
     (0.04, 23.0, 2.0, 41.0, 0.4),
     (0.03, 53.0, 4.1, 17.0, 2.7),
     (0.03, 19.0, 5.3, 47.0, 3.9),
+];
+
+/// Background texture terms `(b, λx px, φx rad, λy px, φy rad)`; see the module docs.
+pub const BACKGROUND_TERMS: [(f64, f64, f64, f64, f64); 4] = [
+    (0.03, 31.0, 0.7, 43.0, 2.1),
+    (0.03, 13.0, 1.9, 27.0, 0.2),
+    (0.02, 43.0, 3.3, 19.0, 4.4),
+    (0.02, 21.0, 5.0, 15.0, 1.3),
 ];
 
 /// Direction of the motion.
@@ -106,6 +119,8 @@ pub struct SynthParams {
     pub seed: u64,
     /// Textured object instead of a flat one (false).
     pub texture: bool,
+    /// Textured, static background instead of a flat one (false).
+    pub background_texture: bool,
     /// Also render the ideal magnified recording with motion `(1 + α) δ(t)` (none).
     pub alpha: Option<f64>,
 }
@@ -125,6 +140,7 @@ impl Default for SynthParams {
             noise: 0.0,
             seed: 0,
             texture: false,
+            background_texture: false,
             alpha: None,
         }
     }
@@ -268,6 +284,24 @@ pub fn render_scaled(params: &SynthParams, t: f64, scale: f64) -> Frame {
     } else {
         Vec::new()
     };
+    // Background terms: (b, over each whole pixel x, y, over pixel ∩ square x, y).
+    type Bg = (f64, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
+    let bg: Vec<Bg> = if params.background_texture {
+        BACKGROUND_TERMS
+            .iter()
+            .map(|&(b, lx, px, ly, py)| {
+                (
+                    b,
+                    cos_integrals(0.0, w as f64, w, 0.0, lx, px),
+                    cos_integrals(0.0, h as f64, h, 0.0, ly, py),
+                    cos_integrals(x0, x1, w, 0.0, lx, px),
+                    cos_integrals(y0, y1, h, 0.0, ly, py),
+                )
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
     let mut data = Vec::with_capacity(w * h);
     for i in 0..h {
         for j in 0..w {
@@ -277,6 +311,9 @@ pub fn render_scaled(params: &SynthParams, t: f64, scale: f64) -> Frame {
                 for (a, cx, cy) in &terms {
                     v += a * cx[j] * cy[i];
                 }
+            }
+            for (b, fx, fy, sx, sy) in &bg {
+                v += b * (fx[j] * fy[i] - sx[j] * sy[i]);
             }
             data.push(v as f32);
         }

@@ -93,6 +93,41 @@ pub struct TemporalArgs {
     pub order: usize,
 }
 
+/// The Lagrangian method's displacement field (magnify, sweep).
+#[derive(Args, Debug, Clone)]
+#[command(next_help_heading = "Lagrangian field")]
+pub struct FieldArgs {
+    /// Lagrangian: grid step between displacement-field nodes, px (1 = every pixel; the
+    /// field is bilinear between nodes).
+    #[arg(long, default_value_t = 4)]
+    pub field_step: usize,
+    /// Lagrangian: half-width of each node's phase window, px.
+    #[arg(long, default_value_t = 8.0)]
+    pub field_radius: f64,
+}
+
+impl FieldArgs {
+    pub fn spec(&self) -> phasemag::lagrangian::FieldSpec {
+        phasemag::lagrangian::FieldSpec {
+            step_px: self.field_step,
+            radius_px: self.field_radius,
+        }
+    }
+
+    /// The magnification method by name.
+    pub fn magnification(&self, name: &str) -> Result<phasemag::magnify::Magnification> {
+        use phasemag::magnify::Magnification;
+        match name.trim() {
+            "eulerian" => Ok(Magnification::Eulerian),
+            "lagrangian" => Ok(Magnification::Lagrangian(self.spec())),
+            other => Err(phasemag::Error::param(
+                "magnification",
+                format!("{other:?} is not a method: use eulerian or lagrangian"),
+            )),
+        }
+    }
+}
+
 /// How the engine runs (defaults: chosen by the plan for the adapter).
 #[derive(Args, Debug, Clone, Default)]
 #[command(next_help_heading = "Engine")]
@@ -124,6 +159,12 @@ pub struct MagnifyArgs {
     pub band: (f64, f64),
     #[command(flatten)]
     pub temporal: TemporalArgs,
+    /// Eulerian (the paper's: amplify the sub-band phase) or lagrangian (measure the
+    /// displacement field and move the content by α times its band-passed part).
+    #[arg(long, default_value = "eulerian", help_heading = "Magnification")]
+    pub magnification: String,
+    #[command(flatten)]
+    pub field: FieldArgs,
     #[command(flatten)]
     pub pyramid: PyramidArgs,
     /// Keep the high-pass residual (the reference method drops it).
@@ -481,6 +522,9 @@ pub struct SynthArgs {
     /// A textured object instead of a flat one.
     #[arg(long)]
     pub texture: bool,
+    /// A textured, static background instead of a flat one.
+    #[arg(long)]
+    pub background_texture: bool,
     /// Also render the ideal magnified video, motion (1+α)·δ(t).
     #[arg(long)]
     pub alpha: Option<f64>,
@@ -578,6 +622,12 @@ pub struct SweepArgs {
     pub band: (f64, f64),
     #[command(flatten)]
     pub temporal: TemporalArgs,
+    /// Magnification methods to compare, a list of eulerian, lagrangian (every table and
+    /// figure by method).
+    #[arg(long, default_value = "eulerian", help_heading = "Sweep")]
+    pub magnifications: String,
+    #[command(flatten)]
+    pub field: FieldArgs,
     #[command(flatten)]
     pub pyramid: PyramidArgs,
     /// Fidelity study: filter banks to compare, e.g. "octave,half-octave" (the first is the
@@ -725,6 +775,7 @@ impl MagnifyArgs {
         p.keep_highpass = self.keep_highpass;
         p.state_precision = self.state_precision;
         p.state_budget_bytes = self.max_state_mib.saturating_mul(1 << 20);
+        p.magnification = self.field.magnification(&self.magnification)?;
         Ok(p)
     }
 }

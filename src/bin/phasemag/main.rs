@@ -277,6 +277,7 @@ fn synth(s: &SynthArgs) -> Result<()> {
         noise: s.noise,
         seed: s.seed,
         texture: s.texture,
+        background_texture: s.background_texture,
         alpha: s.alpha,
     };
     let d = video::synth::write_synth(&s.out_dir, &p)?;

@@ -1,0 +1,662 @@
+//! Lagrangian magnification: measure the displacement field, band-pass it in time, move the
+//! content by α times the band-passed field.
+//!
+//! Eulerian phase-based magnification ([`crate::magnify`]) amplifies the band-passed phase of
+//! every sub-band while the sub-band envelopes stay where they are, which caps α per level
+//! (Eq. 19). Here the motion itself is estimated and re-rendered, so the magnified motion is
+//! `(1 + α)` times the in-band motion for any α, as long as the field is right:
+//!
+//! 1. **Field.** The phase-based displacement ([`crate::field::PhaseField`], on the GPU, coarse
+//!    to fine) at the nodes of a grid over the whole frame ([`FieldSpec::step_px`], 4 px by
+//!    default, each node's window [`FieldSpec::radius_px`] px), expressed in the **reference
+//!    frame's pixels**: `u(x)` is where the content at reference position `x` has moved in frame
+//!    `t`. Each component's confidence is its information from the phase (the Schur
+//!    complement of the normal equations, [`confidence`]): local amplitude squared times the
+//!    squared local spatial frequency, the inverse variance of that component.
+//! 2. **Fill.** Nodes without structure are filled by confidence-weighted multi-scale
+//!    normalised convolution ([`fill`]): push-pull rather than one Gaussian kernel because flat
+//!    interiors can be far wider than any kernel that would not blur the measured field. The
+//!    per-pixel field is the bilinear interpolation of the filled nodes (with `--field-step 1`
+//!    every pixel is a node).
+//! 3. **Temporal.** Every node's `u` goes through the magnification's own temporal filter
+//!    (ideal: the whole clip's history is held, `16 · nodes · frames` bytes, checked against
+//!    the state budget; Butterworth: streaming, `2 · order` f64 per node and component).
+//! 4. **Render** (GPU, `shaders/lagrangian_warp.wgsl`). Frame `t` itself is moved by `α · b`
+//!    (`b` the band-passed field): it keeps frame `t`'s own shading, noise and out-of-band
+//!    motion (at α = 0 the output is the input exactly), whereas re-rendering the reference
+//!    would freeze everything but the modelled motion. Content at reference `x` sits at
+//!    `x + u(x)` in frame `t` and is drawn at `y = x + u(x) + α b(x)`; each output pixel inverts
+//!    that map by fixed-point iteration (an inverted field, so motions of tens of pixels stay
+//!    attached to the object) and samples frame `t` bicubically (Catmull-Rom) at
+//!    `y − α b(x)`. Background revealed behind a moving object comes from the frame's own
+//!    neighbourhood (the inverse map stretches the background beside the trailing edge; edge
+//!    pixels repeat outside the frame): never black.
+
+pub mod fill;
+
+use std::sync::Arc;
+
+use bytemuck::{Pod, Zeroable};
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+use crate::fft::FftEngine;
+use crate::field::{FieldOptions, PhaseField};
+use crate::frame::Frame;
+use crate::gpu::{Access, Batch, BindingDecl, Bindings, Gpu, GpuBuffer, Kernel, KernelSource};
+use crate::magnify::{MagnifyParams, Temporal};
+use crate::pyramid::{Pyramid, PyramidSpec};
+use crate::shaders::{self, Const};
+use crate::temporal::{Butterworth, ButterworthState};
+
+pub use fill::Fill;
+
+/// How the displacement field is sampled.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct FieldSpec {
+    /// Grid step between field nodes, frame px (1 = every pixel).
+    pub step_px: usize,
+    /// Half-width of each node's measurement window, frame px.
+    pub radius_px: f64,
+}
+
+impl Default for FieldSpec {
+    fn default() -> Self {
+        FieldSpec {
+            step_px: 4,
+            radius_px: 8.0,
+        }
+    }
+}
+
+impl FieldSpec {
+    /// Check the spec; the error names the option.
+    pub fn validate(&self) -> Result<()> {
+        if !(1..=64).contains(&self.step_px) {
+            return Err(Error::param(
+                "field-step",
+                format!("must be 1 to 64 px, got {}", self.step_px),
+            ));
+        }
+        if !(self.radius_px.is_finite() && (2.0..=64.0).contains(&self.radius_px)) {
+            return Err(Error::param(
+                "field-radius",
+                format!("must be 2 to 64 px, got {}", self.radius_px),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Host twin of WGSL `WarpParams` (`shaders/lagrangian_warp.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct WarpParams {
+    /// Frame width, px.
+    pub width: u32,
+    /// Frame height, px.
+    pub height: u32,
+    /// Grid columns.
+    pub gw: u32,
+    /// Grid rows.
+    pub gh: u32,
+    /// x of node column 0, frame px.
+    pub x0: f32,
+    /// y of node row 0, frame px.
+    pub y0: f32,
+    /// 1 / grid step, nodes per px.
+    pub inv_step: f32,
+    /// Magnification factor.
+    pub alpha: f32,
+    /// Fixed-point iterations of the inverse map.
+    pub iterations: u32,
+    /// Image planes (1 grey, 3 RGB).
+    pub planes: u32,
+    /// Dispatch grid's x extent (workgroups).
+    pub grid_x: u32,
+    /// Padding.
+    pub pad0: u32,
+}
+
+const WG: u32 = 64;
+/// Fixed-point iterations of the inverse map per output pixel.
+pub const ITERATIONS: u32 = 8;
+
+/// The render kernel (`shaders/lagrangian_warp.wgsl`).
+pub fn warp_kernel_source() -> KernelSource {
+    KernelSource {
+        label: "lagrangian warp".into(),
+        body: shaders::compose(&[Const::U32("WG", WG)], &[shaders::LAGRANGIAN_WARP]),
+        bindings: vec![
+            BindingDecl::new("src", "array<f32>", Access::Read),
+            BindingDecl::new("field", "array<vec4<f32>>", Access::Read),
+            BindingDecl::new("dst", "array<f32>", Access::ReadWrite),
+            BindingDecl::new("wp", "WarpParams", Access::Uniform),
+        ],
+    }
+}
+
+/// The field's nodes: `cols × rows`, node `(i, j)` at `(x0 + step·j, y0 + step·i)` frame px,
+/// row-major (the order of [`crate::field::grid_points`] over the whole frame).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Grid {
+    /// Node columns.
+    pub cols: usize,
+    /// Node rows.
+    pub rows: usize,
+    /// x of column 0, frame px.
+    pub x0: f64,
+    /// y of row 0, frame px.
+    pub y0: f64,
+    /// Step, frame px.
+    pub step: usize,
+}
+
+impl Grid {
+    /// The grid [`crate::field::grid_points`] lays over a `width × height` frame.
+    pub fn new(width: usize, height: usize, step: usize) -> Result<Grid> {
+        let pts = crate::field::grid_points(width, height, None, step)?;
+        let (x0, y0) = pts[0];
+        let cols = pts.iter().take_while(|p| p.1 == y0).count();
+        let rows = pts.len() / cols;
+        Ok(Grid {
+            cols,
+            rows,
+            x0,
+            y0,
+            step,
+        })
+    }
+
+    /// Nodes.
+    pub fn len(&self) -> usize {
+        self.cols * self.rows
+    }
+
+    /// Whether the grid has no node (never, for a valid frame).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Node positions, frame px, row-major.
+    pub fn points(&self) -> Vec<(f64, f64)> {
+        let mut v = Vec::with_capacity(self.len());
+        for i in 0..self.rows {
+            for j in 0..self.cols {
+                v.push((
+                    self.x0 + (self.step * j) as f64,
+                    self.y0 + (self.step * i) as f64,
+                ));
+            }
+        }
+        v
+    }
+
+    /// The filled field `g` (one value per node) at frame position `(x, y)`, bilinear.
+    pub fn sample(&self, g: &[[f64; 2]], x: f64, y: f64) -> [f64; 2] {
+        let s = self.step as f64;
+        fill::bilinear(g, self.cols, self.rows, (x - self.x0) / s, (y - self.y0) / s)
+    }
+}
+
+/// What a Lagrangian magnification needs, computed without a GPU.
+#[derive(Clone, Debug, Serialize)]
+pub struct LagrangianPlan {
+    /// The field's nodes.
+    pub grid: Grid,
+    /// Host memory for the ideal filter's field histories (u and band), bytes (0 for
+    /// Butterworth).
+    pub history_bytes: u64,
+    /// Device memory for the render (frame in, field, one output per α), bytes.
+    pub render_bytes: u64,
+}
+
+impl LagrangianPlan {
+    /// Plan a `width × height × planes` clip of `frames` frames.
+    pub fn new(
+        width: usize,
+        height: usize,
+        planes: usize,
+        params: &MagnifyParams,
+        spec: &FieldSpec,
+        frames: usize,
+    ) -> Result<LagrangianPlan> {
+        spec.validate()?;
+        let grid = Grid::new(width, height, spec.step_px)?;
+        let history_bytes = match params.temporal {
+            Temporal::Ideal => 16 * grid.len() as u64 * frames as u64,
+            Temporal::Butterworth { .. } => 0,
+        };
+        if history_bytes > params.state_budget_bytes {
+            return Err(Error::param(
+                "state-budget",
+                format!(
+                    "the Lagrangian ideal filter holds the field of every frame: {:.0} MiB for {} nodes × {frames} frames, over the {:.0} MiB budget; use --temporal butterworth (it streams) or a coarser --field-step",
+                    history_bytes as f64 / 1048576.0,
+                    grid.len(),
+                    params.state_budget_bytes as f64 / 1048576.0
+                ),
+            ));
+        }
+        let plane = (width * height * planes * 4) as u64;
+        let render_bytes = plane * (1 + params.alphas.len() as u64) + 16 * grid.len() as u64;
+        Ok(LagrangianPlan {
+            grid,
+            history_bytes,
+            render_bytes,
+        })
+    }
+}
+
+/// Per-component confidence from a point's information matrix `[Σw gx², Σw gx gy, Σw gy²]`:
+/// the Schur complements (what each component keeps once the other is free), with the phase
+/// solver's ridge.
+pub fn confidence(m: [f64; 3]) -> [f64; 2] {
+    let ridge = 1e-6 * (m[0] + m[2]);
+    let (a, b, c) = (m[0] + ridge, m[1], m[2] + ridge);
+    if !(a > 0.0 && c > 0.0) {
+        return [0.0; 2];
+    }
+    [(a - b * b / c).max(0.0), (c - b * b / a).max(0.0)]
+}
+
+enum History {
+    /// Per frame, per node: u (measured nodes, zero elsewhere); the band once analysed.
+    Ideal {
+        u: Vec<[f32; 2]>,
+        band: Option<Vec<[f32; 2]>>,
+        frames: usize,
+    },
+    Butterworth(ButterworthState),
+}
+
+/// Streaming Lagrangian magnifier for one frame size (the counterpart of
+/// [`crate::magnify::Magnifier`]): [`Self::analyse`] every frame first when
+/// [`Self::needs_analysis`] (ideal filter), then [`Self::push`] frames in order.
+pub struct LagrangianMagnifier<'g> {
+    gpu: &'g Gpu,
+    params: MagnifyParams,
+    plan: LagrangianPlan,
+    field: PhaseField<'g>,
+    fill: Fill,
+    conf: Vec<[f64; 2]>,
+    width: usize,
+    height: usize,
+    planes: usize,
+    history: History,
+    src: GpuBuffer,
+    field_buf: GpuBuffer,
+    outs: Vec<(GpuBuffer, GpuBuffer, Bindings)>,
+    kernel: Arc<Kernel>,
+    groups: [u32; 3],
+    last: Option<(Vec<[f64; 2]>, Vec<[f64; 2]>)>,
+    next_measure: usize,
+}
+
+impl<'g> LagrangianMagnifier<'g> {
+    /// Build the field on `reference` (frame `params.reference`), plan and allocate.
+    pub fn new(
+        gpu: &'g Gpu,
+        fft: &FftEngine,
+        reference: &Frame,
+        params: &MagnifyParams,
+        frames: usize,
+    ) -> Result<LagrangianMagnifier<'g>> {
+        params.validate()?;
+        let spec = match params.magnification {
+            crate::magnify::Magnification::Lagrangian(s) => s,
+            crate::magnify::Magnification::Eulerian => FieldSpec::default(),
+        };
+        let (w, h, planes) = (reference.width, reference.height, reference.channels);
+        let plan = LagrangianPlan::new(w, h, planes, params, &spec, frames)?;
+        let opts = FieldOptions {
+            radius: spec.radius_px,
+            level: None,
+            pyramid: PyramidSpec::new(Pyramid::Octave),
+        };
+        let luma_ref = grey(reference);
+        let mut field = PhaseField::new(gpu, fft, &luma_ref, &plan.grid.points(), &opts)?;
+        let n = plan.grid.len();
+        let (_, info) = field.measure_with_information(&luma_ref)?;
+        field.reset_history();
+        let mut conf = vec![[0.0; 2]; n];
+        for (&p, m) in field.active().iter().zip(&info) {
+            conf[p] = confidence(*m);
+        }
+        let fill = Fill::new(plan.grid.cols, plan.grid.rows, &conf);
+        let history = match params.temporal {
+            Temporal::Ideal => History::Ideal {
+                u: Vec::new(),
+                band: None,
+                frames,
+            },
+            Temporal::Butterworth { order } => {
+                let b = Butterworth::bandpass(order, params.fps, params.band.0, params.band.1)?;
+                History::Butterworth(ButterworthState::new(&b, 2 * n))
+            }
+        };
+        let kernel = gpu.kernel_from(&warp_kernel_source())?;
+        let px = w * h;
+        let src = gpu.buffer("lagrangian frame", (px * planes * 4) as u64)?;
+        let field_buf = gpu.buffer("lagrangian field", (n * 16) as u64)?;
+        let (groups, grid_x) = gpu.grid(px.div_ceil(WG as usize) as u64)?;
+        let mut outs = Vec::new();
+        for &alpha in &params.alphas {
+            let wp = WarpParams {
+                width: w as u32,
+                height: h as u32,
+                gw: plan.grid.cols as u32,
+                gh: plan.grid.rows as u32,
+                x0: plan.grid.x0 as f32,
+                y0: plan.grid.y0 as f32,
+                inv_step: 1.0 / plan.grid.step as f32,
+                alpha: alpha as f32,
+                iterations: ITERATIONS,
+                planes: planes as u32,
+                grid_x,
+                pad0: 0,
+            };
+            let ub = gpu.buffer_from("lagrangian params", &[wp])?;
+            let dst = gpu.buffer("lagrangian out", (px * planes * 4) as u64)?;
+            let bind = gpu.bind_named(
+                &kernel,
+                &[
+                    ("src", (&src).into()),
+                    ("field", (&field_buf).into()),
+                    ("dst", (&dst).into()),
+                    ("wp", (&ub).into()),
+                ],
+            )?;
+            outs.push((dst, ub, bind));
+        }
+        Ok(LagrangianMagnifier {
+            gpu,
+            params: params.clone(),
+            plan,
+            field,
+            fill,
+            conf,
+            width: w,
+            height: h,
+            planes,
+            history,
+            src,
+            field_buf,
+            outs,
+            kernel,
+            groups,
+            last: None,
+            next_measure: 0,
+        })
+    }
+
+    /// The plan (grid, memory).
+    pub fn plan(&self) -> &LagrangianPlan {
+        &self.plan
+    }
+
+    /// Per node: confidence (x, y) from the reference frame (0 where masked).
+    pub fn confidence(&self) -> &[[f64; 2]] {
+        &self.conf
+    }
+
+    /// The field's measurement level (0 = finest).
+    pub fn level(&self) -> usize {
+        self.field.level()
+    }
+
+    /// The ideal filter needs every frame's field before the first output.
+    pub fn needs_analysis(&self) -> bool {
+        matches!(self.history, History::Ideal { .. })
+    }
+
+    fn measure(&mut self, t: usize, frame: &Frame) -> Result<Vec<[f64; 2]>> {
+        if t != self.next_measure {
+            return Err(Error::param(
+                "frames",
+                format!(
+                    "the displacement field is measured in order: frame {t} came after frame {}",
+                    self.next_measure as i64 - 1
+                ),
+            ));
+        }
+        let d = self.field.measure(&grey(frame))?;
+        self.next_measure += 1;
+        let mut u = vec![[0.0; 2]; self.plan.grid.len()];
+        for (&p, d) in self.field.active().iter().zip(d) {
+            u[p] = d;
+        }
+        Ok(u)
+    }
+
+    /// Ideal filter, first pass: measure frame `t`'s field (frames 0, 1, … in order).
+    pub fn analyse(&mut self, t: usize, frame: &Frame) -> Result<()> {
+        let u = self.measure(t, frame)?;
+        match &mut self.history {
+            History::Ideal { u: hist, .. } => {
+                hist.extend(u.iter().map(|v| [v[0] as f32, v[1] as f32]));
+                Ok(())
+            }
+            History::Butterworth(_) => Err(Error::param(
+                "temporal",
+                "the Butterworth filter streams: push frames without analysing",
+            )),
+        }
+    }
+
+    fn band_pass_history(&mut self) -> Result<()> {
+        let (fps, band) = (self.params.fps, self.params.band);
+        let n = self.plan.grid.len();
+        if let History::Ideal { u, band: b, frames } = &mut self.history {
+            if b.is_some() {
+                return Ok(());
+            }
+            if u.len() != n * *frames {
+                return Err(Error::param(
+                    "frames",
+                    format!(
+                        "the ideal filter needs every frame analysed first: {} of {frames}",
+                        u.len() / n
+                    ),
+                ));
+            }
+            let mut out = vec![[0.0f32; 2]; u.len()];
+            for p in 0..n {
+                if self.conf[p] == [0.0; 2] {
+                    continue;
+                }
+                for c in 0..2 {
+                    let series: Vec<f64> = (0..*frames).map(|t| u[t * n + p][c] as f64).collect();
+                    let f = crate::temporal::ideal_bandpass(&series, fps, band.0, band.1)?;
+                    for (t, v) in f.into_iter().enumerate() {
+                        out[t * n + p][c] = v as f32;
+                    }
+                }
+            }
+            *b = Some(out);
+        }
+        Ok(())
+    }
+
+    /// The filled fields `(u, band)` per node of the last frame pushed.
+    pub fn last_field(&self) -> Option<&(Vec<[f64; 2]>, Vec<[f64; 2]>)> {
+        self.last.as_ref()
+    }
+
+    /// Magnify frame `t` (same size and channels as the reference): one frame per α.
+    pub fn push(&mut self, t: usize, frame: &Frame) -> Result<Vec<Frame>> {
+        if frame.width != self.width || frame.height != self.height || frame.channels != self.planes
+        {
+            return Err(Error::param(
+                "frame",
+                format!(
+                    "frame {t} is {}×{}×{}, the reference is {}×{}×{}",
+                    frame.width, frame.height, frame.channels, self.width, self.height, self.planes
+                ),
+            ));
+        }
+        let n = self.plan.grid.len();
+        let (u, b) = match self.history {
+            History::Ideal { .. } => {
+                self.band_pass_history()?;
+                let History::Ideal { u, band, frames } = &self.history else {
+                    unreachable!("ideal history")
+                };
+                if t >= *frames {
+                    return Err(Error::param(
+                        "frames",
+                        format!("frame {t} is outside the {frames}-frame clip"),
+                    ));
+                }
+                let band = band.as_ref().expect("band-passed");
+                let conv = |v: &[[f32; 2]]| -> Vec<[f64; 2]> {
+                    v.iter().map(|x| [x[0] as f64, x[1] as f64]).collect()
+                };
+                (conv(&u[t * n..(t + 1) * n]), conv(&band[t * n..(t + 1) * n]))
+            }
+            History::Butterworth(_) => {
+                let u = self.measure(t, frame)?;
+                let History::Butterworth(state) = &mut self.history else {
+                    unreachable!("butterworth history")
+                };
+                let mut x: Vec<f64> = u.iter().flat_map(|v| [v[0], v[1]]).collect();
+                state.process(&mut x);
+                let b = x.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
+                (u, b)
+            }
+        };
+        let uf = self.fill.apply(&u);
+        let bf = self.fill.apply(&b);
+        let packed: Vec<[f32; 4]> = uf
+            .iter()
+            .zip(&bf)
+            .map(|(u, b)| [u[0] as f32, u[1] as f32, b[0] as f32, b[1] as f32])
+            .collect();
+        self.gpu.write(&self.field_buf, 0, &packed);
+        self.gpu.write(&self.src, 0, &planar(frame));
+        let mut batch = Batch::new();
+        for (_, _, bind) in &self.outs {
+            batch.dispatch(&self.kernel, bind, self.groups);
+        }
+        self.gpu.submit(&batch);
+        let mut frames = Vec::with_capacity(self.outs.len());
+        for (dst, _, _) in &self.outs {
+            let data: Vec<f32> = self.gpu.read(dst, 0, self.width * self.height * self.planes)?;
+            frames.push(interleaved(self.width, self.height, self.planes, &data));
+        }
+        self.last = Some((uf, bf));
+        Ok(frames)
+    }
+}
+
+fn grey(f: &Frame) -> Frame {
+    if f.channels == 1 {
+        f.clone()
+    } else {
+        Frame::grey(f.width, f.height, f.luma())
+    }
+}
+
+/// Channel planes of an interleaved frame.
+fn planar(f: &Frame) -> Vec<f32> {
+    if f.channels == 1 {
+        return f.data.clone();
+    }
+    let n = f.width * f.height;
+    let mut out = vec![0.0f32; n * f.channels];
+    for (i, px) in f.data.chunks_exact(f.channels).enumerate() {
+        for (c, v) in px.iter().enumerate() {
+            out[c * n + i] = *v;
+        }
+    }
+    out
+}
+
+fn interleaved(w: usize, h: usize, planes: usize, data: &[f32]) -> Frame {
+    let n = w * h;
+    if planes == 1 {
+        return Frame::grey(w, h, data.to_vec());
+    }
+    let mut out = vec![0.0f32; n * planes];
+    for i in 0..n {
+        for c in 0..planes {
+            out[i * planes + c] = data[c * n + i];
+        }
+    }
+    Frame {
+        width: w,
+        height: h,
+        channels: planes,
+        data: out,
+    }
+}
+
+/// The render's CPU twin in f64 (tests): frame planes `src` (`planes × h × w`), filled nodes
+/// `u` and `b` on `grid`, factor `alpha`; the same inverse map and Catmull-Rom sampling as the
+/// kernel.
+pub fn warp_reference(
+    src: &[f64],
+    width: usize,
+    height: usize,
+    planes: usize,
+    grid: &Grid,
+    u: &[[f64; 2]],
+    b: &[[f64; 2]],
+    alpha: f64,
+) -> Vec<f64> {
+    let n = width * height;
+    let g = |x: [f64; 2]| -> ([f64; 2], [f64; 2]) {
+        (grid.sample(u, x[0], x[1]), grid.sample(b, x[0], x[1]))
+    };
+    let cubic = |t: f64| -> [f64; 4] {
+        let (t2, t3) = (t * t, t * t * t);
+        [
+            0.5 * (-t3 + 2.0 * t2 - t),
+            0.5 * (3.0 * t3 - 5.0 * t2 + 2.0),
+            0.5 * (-3.0 * t3 + 4.0 * t2 + t),
+            0.5 * (t3 - t2),
+        ]
+    };
+    let mut out = vec![0.0; n * planes];
+    for idx in 0..n {
+        let y = [(idx % width) as f64, (idx / width) as f64];
+        let mut x = y;
+        let mut best = y;
+        let mut best_r = f64::INFINITY;
+        let resid = |x: [f64; 2]| {
+            let (uu, bb) = g(x);
+            let r = [
+                y[0] - x[0] - uu[0] - alpha * bb[0],
+                y[1] - x[1] - uu[1] - alpha * bb[1],
+            ];
+            (r[0] * r[0] + r[1] * r[1], [y[0] - uu[0] - alpha * bb[0], y[1] - uu[1] - alpha * bb[1]])
+        };
+        for _ in 0..ITERATIONS {
+            let (r2, next) = resid(x);
+            if r2 < best_r {
+                best_r = r2;
+                best = x;
+            }
+            x = next;
+        }
+        if resid(x).0 < best_r {
+            best = x;
+        }
+        let bb = g(best).1;
+        let s = [y[0] - alpha * bb[0], y[1] - alpha * bb[1]];
+        let (fx, fy) = (s[0].floor(), s[1].floor());
+        let (wx, wy) = (cubic(s[0] - fx), cubic(s[1] - fy));
+        for p in 0..planes {
+            let mut acc = 0.0;
+            for (a, wya) in wy.iter().enumerate() {
+                let i = (fy as i64 + a as i64 - 1).clamp(0, height as i64 - 1) as usize;
+                for (c, wxc) in wx.iter().enumerate() {
+                    let j = (fx as i64 + c as i64 - 1).clamp(0, width as i64 - 1) as usize;
+                    acc += wya * wxc * src[p * n + i * width + j];
+                }
+            }
+            out[p * n + idx] = acc;
+        }
+    }
+    out
+}
