@@ -134,6 +134,9 @@ def magnify(
     lambda_: float = 0.2,
     tol: float = 1e-4,
     max_iter: int = 300,
+    magnification: str = "eulerian",
+    field_step: int = 4,
+    field_radius: float = 8.0,
 ) -> np.ndarray:
     """Phase-based magnification of a whole clip, as ``phasemag magnify``.
 
@@ -141,13 +144,17 @@ def magnify(
     in Hz inside (0, fps/2); fps: frames/s (a Recording gives its own); pyramid: octave,
     half-octave, quarter-octave or smooth-half-octave; depth: auto, ref, max, N or +N;
     temporal: ideal (exact, whole clip) or butterworth (streaming, ``order``); sigma: phase blur
-    in px; denoise: None, "wiener" (window, noise) or "tvd" (lambda_, tol, max_iter).
-    Returns float32 frames in [0, 1], the input's shape.
+    in px; denoise: None, "wiener" (window, noise) or "tvd" (lambda_, tol, max_iter);
+    magnification: "eulerian" (the paper's, sub-band phase) or "lagrangian" (the phase
+    displacement field on a grid every ``field_step`` px, windows of ``field_radius`` px,
+    band-passed, the content moved by α times it). Returns float32 frames in [0, 1], the
+    input's shape.
     """
     return _phasemag.magnify(
         _frames(frames), float(alpha), (float(band[0]), float(band[1])), fps, pyramid,
         orientations, depth, temporal, order, sigma, attenuate, reference_frame, keep_highpass,
-        denoise, tuple(window), noise, lambda_, tol, max_iter,
+        denoise, tuple(window), noise, lambda_, tol, max_iter, magnification, int(field_step),
+        float(field_radius),
     )
 
 
@@ -234,7 +241,10 @@ def sweep(output: "os.PathLike[str] | str", input: "Optional[os.PathLike[str] | 
     options (the CLI's names with ``_``): alphas ("0:12:1"), band (Hz), fps, pyramid, pyramids,
     depths, denoise ("none,wiener,tvd"), trackers ("centroid,klt,phase"), roi (x, y, w, h px),
     axis ("x"/"y"), epsilon, wavelength (px), truth / reference (CSV paths), mm_per_px, scale and
-    frames (the built-in synthetic), max_iter (TVD). ``input`` None: the Table 1 synthetic.
+    frames (the built-in synthetic), max_iter (TVD), magnifications ("eulerian",
+    "lagrangian" or both: each method's report in a folder named after it, the tables of
+    every method in the top-level CSVs' ``magnification`` column), field_step and field_radius
+    (px, the Lagrangian field). ``input`` None: the Table 1 synthetic.
     """
     out = _phasemag.sweep(
         os.fspath(output), None if input is None else os.fspath(input), **options

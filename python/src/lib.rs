@@ -413,6 +413,26 @@ fn params(
     Ok(p)
 }
 
+/// A magnification method by name (`"eulerian"`, `"lagrangian"` with its field's grid step and
+/// window half-width, px).
+fn magnification_of(
+    name: &str,
+    step_px: usize,
+    radius_px: f64,
+) -> PyResult<phasemag::magnify::Magnification> {
+    use phasemag::magnify::Magnification;
+    match name.trim() {
+        "eulerian" => Ok(Magnification::Eulerian),
+        "lagrangian" => Ok(Magnification::Lagrangian(phasemag::lagrangian::FieldSpec {
+            step_px,
+            radius_px,
+        })),
+        m => Err(PyValueError::new_err(format!(
+            "invalid magnification: {m:?}; use \"eulerian\" or \"lagrangian\""
+        ))),
+    }
+}
+
 fn denoise_of(
     method: Option<&str>,
     window: (usize, usize),
@@ -440,7 +460,7 @@ fn denoise_of(
 
 /// Magnify a clip; float32 frames in [0, 1], same shape as the input.
 #[pyfunction]
-#[pyo3(signature = (frames, alpha, band, fps=None, pyramid="half-octave", orientations=None, depth="auto", temporal="ideal", order=2, sigma=0.0, attenuate=false, reference_frame=0, keep_highpass=false, denoise=None, window=(15, 15), noise=None, lambda_=0.2, tol=1e-4, max_iter=300))]
+#[pyo3(signature = (frames, alpha, band, fps=None, pyramid="half-octave", orientations=None, depth="auto", temporal="ideal", order=2, sigma=0.0, attenuate=false, reference_frame=0, keep_highpass=false, denoise=None, window=(15, 15), noise=None, lambda_=0.2, tol=1e-4, max_iter=300, magnification="eulerian", field_step=4, field_radius=8.0))]
 #[allow(clippy::too_many_arguments)]
 fn magnify<'py>(
     py: Python<'py>,
@@ -463,8 +483,12 @@ fn magnify<'py>(
     lambda_: f64,
     tol: f64,
     max_iter: usize,
+    magnification: &str,
+    field_step: usize,
+    field_radius: f64,
 ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
     let den = denoise_of(denoise, window, noise, lambda_, tol, max_iter)?;
+    let method = magnification_of(magnification, field_step, field_radius)?;
     let (data, shape) = with_input(frames, |input| {
         let (t_len, h, w, c) = input.dims();
         let fps = fps.or(input.fps()).ok_or_else(|| {
@@ -486,6 +510,9 @@ fn magnify<'py>(
             reference_frame,
             keep_highpass,
         )?;
+        let mut p = p;
+        p.magnification = method;
+        p.validate().map_err(py_err)?;
         let mut job = phasemag::magnify::driver::MagnifyJob::new(p);
         job.denoise = den;
         let g = gpu()?;
@@ -879,7 +906,7 @@ fn denoise<'py>(
 /// The α-sweep study into `output`; returns the report folder (the Python side reads its
 /// tables).
 #[pyfunction]
-#[pyo3(signature = (output, input=None, alphas="0:12:1", band=None, fps=None, pyramid="half-octave", pyramids=None, depths=None, denoise="none,wiener,tvd", trackers="centroid,klt,phase", roi=None, axis=None, epsilon=1.0, wavelength=None, truth=None, reference=None, mm_per_px=None, scale=1.0, frames=None, max_iter=300))]
+#[pyo3(signature = (output, input=None, alphas="0:12:1", band=None, fps=None, pyramid="half-octave", pyramids=None, depths=None, denoise="none,wiener,tvd", trackers="centroid,klt,phase", roi=None, axis=None, epsilon=1.0, wavelength=None, truth=None, reference=None, mm_per_px=None, scale=1.0, frames=None, max_iter=300, magnifications="eulerian", field_step=4, field_radius=8.0))]
 #[allow(clippy::too_many_arguments)]
 fn sweep(
     py: Python<'_>,
@@ -903,6 +930,9 @@ fn sweep(
     scale: f64,
     frames: Option<usize>,
     max_iter: usize,
+    magnifications: &str,
+    field_step: usize,
+    field_radius: f64,
 ) -> PyResult<std::path::PathBuf> {
     use phasemag::study;
     use phasemag::util::parse_list as list;
@@ -934,6 +964,10 @@ fn sweep(
         denoise: phasemag::denoise::Denoise::parse_list(denoise, Default::default(), tvd)
             .map_err(py_err)?,
         trackers: list(Some(trackers)).map_err(py_err)?,
+        magnifications: magnifications
+            .split(',')
+            .map(|m| magnification_of(m, field_step, field_radius))
+            .collect::<PyResult<_>>()?,
         roi: roi.map(|(x, y, w, h)| phasemag::track::Roi { x, y, w, h }),
         axis_x: match axis {
             None => None,

@@ -202,6 +202,10 @@ impl Grid {
 /// What a Lagrangian magnification needs, computed without a GPU.
 #[derive(Clone, Debug, Serialize)]
 pub struct LagrangianPlan {
+    /// Frame width, px.
+    pub width: usize,
+    /// Frame height, px.
+    pub height: usize,
     /// The field's nodes.
     pub grid: Grid,
     /// Host memory for the ideal filter's field histories (u and band), bytes (0 for
@@ -241,6 +245,8 @@ impl LagrangianPlan {
         let plane = (width * height * planes * 4) as u64;
         let render_bytes = plane * (1 + params.alphas.len() as u64) + 16 * grid.len() as u64;
         Ok(LagrangianPlan {
+            width,
+            height,
             grid,
             history_bytes,
             render_bytes,

@@ -38,6 +38,56 @@ fn series_key(d: &str, t: &str) -> String {
 
 /// Write everything for `r` into `dir` (created if missing). `extra` is free JSON merged into
 /// `summary.json` (parameters, adapter, notes). Returns the list of files written.
+/// `sweep.csv` of one or several sweeps (one per magnification method).
+pub fn sweep_csv(results: &[SweepResult], mm_per_px: Option<f64>) -> String {
+    let mut s = String::from("magnification,alpha,denoise,tracker,p2p_px,expected_px,error_pct,trac");
+    if mm_per_px.is_some() {
+        s.push_str(",p2p_mm,expected_mm");
+    }
+    s.push('\n');
+    for row in results.iter().flat_map(|r| &r.rows) {
+        let _ = write!(
+            s,
+            "{},{},{},{},{},{},{},{}",
+            row.magnification,
+            row.alpha,
+            row.denoise,
+            row.tracker,
+            row.p2p_px,
+            row.expected_px,
+            row.error_pct,
+            row.trac
+        );
+        if let Some(c) = mm_per_px {
+            let _ = write!(s, ",{},{}", row.p2p_px * c, row.expected_px * c);
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// `fits.csv` of one or several sweeps (one per magnification method).
+pub fn fits_csv(results: &[SweepResult]) -> String {
+    let mut s =
+        String::from("magnification,denoise,tracker,psi,r2,slope,intercept,psi_self,role\n");
+    for f in results.iter().flat_map(|r| &r.fits) {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{}",
+            f.magnification,
+            f.denoise,
+            f.tracker,
+            f.psi,
+            f.r2,
+            f.slope,
+            f.intercept,
+            f.psi_self,
+            f.role
+        );
+    }
+    s
+}
+
 pub fn write_report(
     dir: &Path,
     r: &SweepResult,
@@ -53,41 +103,8 @@ pub fn write_report(
         Ok(())
     };
 
-    // sweep.csv
-    let mut s = String::from("alpha,denoise,tracker,p2p_px,expected_px,error_pct,trac");
-    if mm_per_px.is_some() {
-        s.push_str(",p2p_mm,expected_mm");
-    }
-    s.push('\n');
-    for row in &r.rows {
-        let _ = write!(
-            s,
-            "{},{},{},{},{},{},{}",
-            row.alpha,
-            row.denoise,
-            row.tracker,
-            row.p2p_px,
-            row.expected_px,
-            row.error_pct,
-            row.trac
-        );
-        if let Some(c) = mm_per_px {
-            let _ = write!(s, ",{},{}", row.p2p_px * c, row.expected_px * c);
-        }
-        s.push('\n');
-    }
-    put("sweep.csv", s.as_bytes())?;
-
-    // fits.csv
-    let mut s = String::from("denoise,tracker,psi,r2,slope,intercept,psi_self,role\n");
-    for f in &r.fits {
-        let _ = writeln!(
-            s,
-            "{},{},{},{},{},{},{},{}",
-            f.denoise, f.tracker, f.psi, f.r2, f.slope, f.intercept, f.psi_self, f.role
-        );
-    }
-    put("fits.csv", s.as_bytes())?;
+    put("sweep.csv", sweep_csv(std::slice::from_ref(r), mm_per_px).as_bytes())?;
+    put("fits.csv", fits_csv(std::slice::from_ref(r)).as_bytes())?;
 
     // fidelity.csv: every pyramid variant × enhancement × tracker; fidelity_alpha.csv per α;
     // gabor_levels.csv: the Gabor model of each variant's levels.
@@ -481,7 +498,8 @@ fn report_markdown(r: &SweepResult, notes: &[String], delta_e: &[(f64, f64)]) ->
     let _ = writeln!(m, "# phasemag α-sweep report\n");
     let _ = writeln!(
         m,
-        "{} frames of {}×{} px at {} fps; ROI x={}, y={}, w={}, h={} px; motion axis {}.\n",
+        "{} magnification; {} frames of {}×{} px at {} fps; ROI x={}, y={}, w={}, h={} px; motion axis {}.\n",
+        method_title(&r.magnification),
         r.frames, r.width, r.height, r.fps, r.roi.x, r.roi.y, r.roi.w, r.roi.h, r.axis
     );
     for n in notes {
@@ -832,6 +850,252 @@ pub fn findings(r: &SweepResult) -> String {
             b.psi,
             b.r2,
             shortfall(b.psi)
+        ));
+    }
+    let mut s = out.join("; ");
+    if let Some(c) = s.get_mut(0..1) {
+        c.make_ascii_uppercase();
+    }
+    s.push('.');
+    s
+}
+
+fn method_title(m: &str) -> &'static str {
+    match m {
+        "lagrangian" => "Lagrangian (displacement field, content moved by α·u_band)",
+        _ => "Eulerian (sub-band phase, the paper's)",
+    }
+}
+
+/// Measured / expected peak-to-peak of a row.
+fn ratio(x: &super::sweep::SweepRow) -> f64 {
+    x.p2p_px / x.expected_px
+}
+
+/// The comparison of several magnification methods over the same sweep: `sweep.csv` and
+/// `fits.csv` with every method's rows, `summary.json`, and `report.md` / `report.html` that
+/// put the methods side by side (tables, the peak frames and the spatiotemporal slices) and say
+/// which is faithful by the independent trackers and where each breaks. Each method's full
+/// report is in the folder named after it.
+pub fn write_comparison(
+    dir: &Path,
+    results: &[SweepResult],
+    extra: serde_json::Value,
+    notes: &[String],
+    mm_per_px: Option<f64>,
+) -> Result<Vec<String>> {
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mut written = Vec::new();
+    let mut put = |name: &str, bytes: &[u8]| -> Result<()> {
+        write_atomic(&dir.join(name), bytes)?;
+        written.push(name.to_string());
+        Ok(())
+    };
+    put("sweep.csv", sweep_csv(results, mm_per_px).as_bytes())?;
+    put("fits.csv", fits_csv(results).as_bytes())?;
+    let summary = serde_json::json!({
+        "methods": results.iter().map(|r| serde_json::json!({
+            "magnification": r.magnification,
+            "fits": r.fits,
+            "rows": r.rows,
+            "failures": r.failures,
+            "seconds": r.seconds,
+        })).collect::<Vec<_>>(),
+        "delta_p2p_px": results[0].delta_p2p_px,
+        "delta_inband_px": results[0].delta_inband_px,
+        "alpha_bound": results[0].alpha_bound,
+        "alpha_max": results[0].alpha_max,
+        "alphas": results[0].alphas,
+        "extra": extra,
+    });
+    put(
+        "summary.json",
+        serde_json::to_string_pretty(&summary)
+            .unwrap_or_default()
+            .as_bytes(),
+    )?;
+    let md = comparison_markdown(results, notes);
+    put("report.md", md.as_bytes())?;
+    let html = crate::html::markdown_page("phasemag sweep: Eulerian and Lagrangian", &md, dir)?;
+    put("report.html", html.as_bytes())?;
+    Ok(written)
+}
+
+fn comparison_markdown(results: &[SweepResult], notes: &[String]) -> String {
+    let r0 = &results[0];
+    let mut m = String::new();
+    let _ = writeln!(m, "# phasemag α-sweep: magnification methods compared\n");
+    let _ = writeln!(
+        m,
+        "{} frames of {}×{} px at {} fps; ROI x={}, y={}, w={}, h={} px; motion axis {}; band {}–{} Hz.\n",
+        r0.frames, r0.width, r0.height, r0.fps, r0.roi.x, r0.roi.y, r0.roi.w, r0.roi.h, r0.axis,
+        r0.band_hz.0, r0.band_hz.1
+    );
+    for n in notes {
+        let _ = writeln!(m, "- {n}");
+    }
+    let _ = writeln!(
+        m,
+        "- δ' = {:.4} px ({}), in band δ'_band = {:.4} px; expected magnified motion = peak-to-peak of δ(t) + α·δ_band(t); ψ = δ'_band / slope (1 = faithful).",
+        r0.delta_p2p_px, r0.delta_source, r0.delta_inband_px
+    );
+    let _ = writeln!(
+        m,
+        "- Eq. 19 bound for the Eulerian method (λ' = {} px): α < {:.2}; α_max (Eq. 20) = {:.2}.",
+        r0.wavelength_px, r0.alpha_bound, r0.alpha_max
+    );
+    for r in results {
+        let _ = writeln!(
+            m,
+            "- {}: full report in [{}/report.html]({}/report.html); wall time {:.0} s.",
+            method_title(&r.magnification),
+            r.magnification,
+            r.magnification,
+            r.seconds.total
+        );
+    }
+    let _ = writeln!(m, "\n## Findings\n\n{}\n", comparison_findings(results));
+    let _ = writeln!(m, "## Scaling factors by method\n");
+    let _ = writeln!(m, "| method | tracking | denoise | ψ | R² | role |");
+    let _ = writeln!(m, "|---|---|---|---|---|---|");
+    for r in results {
+        for f in &r.fits {
+            let _ = writeln!(
+                m,
+                "| {} | {} | {} | {:.3} | {:.4} | {} |",
+                r.magnification, f.tracker, f.denoise, f.psi, f.r2, f.role
+            );
+        }
+    }
+    let _ = writeln!(m, "\n## Measured / expected at each α (no enhancement)\n");
+    let mut cols: Vec<(String, String)> = Vec::new();
+    for r in results {
+        for f in r.fits.iter().filter(|f| f.denoise == "none") {
+            cols.push((r.magnification.clone(), f.tracker.clone()));
+        }
+    }
+    let _ = write!(m, "| α |");
+    for (meth, t) in &cols {
+        let _ = write!(m, " {meth} {t} |");
+    }
+    let _ = writeln!(m);
+    let _ = writeln!(m, "|---|{}", "---|".repeat(cols.len()));
+    for &a in &r0.alphas {
+        if a == 0.0 {
+            continue;
+        }
+        let _ = write!(m, "| {a} |");
+        for (meth, t) in &cols {
+            let v = results
+                .iter()
+                .filter(|r| &r.magnification == meth)
+                .flat_map(|r| &r.rows)
+                .find(|x| x.alpha == a && x.denoise == "none" && &x.tracker == t)
+                .map(ratio);
+            match v {
+                Some(v) => {
+                    let _ = write!(m, " {v:.3} |");
+                }
+                None => {
+                    let _ = write!(m, " – |");
+                }
+            }
+        }
+        let _ = writeln!(m);
+    }
+    let _ = writeln!(m, "\n## Side by side\n");
+    let _ = writeln!(
+        m,
+        "Magnified frames at the truth's peak (Fig. 9 layout) and spatiotemporal slices through the ROI's middle row (Fig. 7), per method.\n"
+    );
+    let _ = write!(m, "|");
+    for r in results {
+        let _ = write!(m, " {} |", r.magnification);
+    }
+    let _ = writeln!(m, "\n|{}", "---|".repeat(results.len()));
+    for fig in ["frames.png", "slices.png"] {
+        let _ = write!(m, "|");
+        for r in results {
+            let _ = write!(m, " ![{} {fig}]({}/{fig}) |", r.magnification, r.magnification);
+        }
+        let _ = writeln!(m);
+    }
+    m
+}
+
+/// Which method is faithful by the independent trackers, and where each breaks.
+fn comparison_findings(results: &[SweepResult]) -> String {
+    let mut out = Vec::new();
+    let dev = |f: &super::sweep::FitRow| (f.psi - 1.0).abs();
+    let mut best: Vec<(String, f64, String)> = Vec::new();
+    for r in results {
+        let ind: Vec<_> = r
+            .fits
+            .iter()
+            .filter(|f| f.role == "independent" && f.denoise == "none" && f.psi.is_finite())
+            .collect();
+        if ind.is_empty() {
+            continue;
+        }
+        let worst = ind.iter().map(|f| dev(f)).fold(0.0, f64::max);
+        let list: Vec<String> = ind
+            .iter()
+            .map(|f| format!("{} ψ {:.3} (R² {:.4})", f.tracker, f.psi, f.r2))
+            .collect();
+        out.push(format!(
+            "{}: by independent trackers {}",
+            r.magnification,
+            list.join(", ")
+        ));
+        // Where it breaks: the α at which measured / expected leaves ±5 %.
+        let mut broken: Vec<String> = Vec::new();
+        for f in &ind {
+            if let Some(x) = r
+                .rows
+                .iter()
+                .filter(|x| x.denoise == "none" && x.tracker == f.tracker && x.alpha > 0.0)
+                .find(|x| (ratio(x) - 1.0).abs() > 0.05)
+            {
+                broken.push(format!(
+                    "{} from α = {} (measured / expected {:.3})",
+                    f.tracker,
+                    x.alpha,
+                    ratio(x)
+                ));
+            }
+        }
+        let why = if r.magnification == "lagrangian" {
+            "where the displacement field is wrong"
+        } else {
+            "beyond the Eq. 19 bound, as the sub-band envelopes stay put"
+        };
+        out.push(if broken.is_empty() {
+            format!(
+                "{} stays within 5 % of (1+α)·δ'_band at every α of the sweep (it would break {why})",
+                r.magnification
+            )
+        } else {
+            format!(
+                "{} leaves 5 % of (1+α)·δ'_band {} ({why}; Eq. 19 bound α < {:.2})",
+                r.magnification,
+                broken.join(", "),
+                r.alpha_bound
+            )
+        });
+        best.push((r.magnification.clone(), worst, list.join(", ")));
+    }
+    if let Some(b) = best
+        .iter()
+        .min_by(|a, b| a.1.partial_cmp(&b.1).unwrap_or(std::cmp::Ordering::Equal))
+    {
+        out.push(format!(
+            "the faithful method here by independent trackers is {} (largest |ψ − 1| {:.3} over its trackers{})",
+            b.0,
+            b.1,
+            best.iter()
+                .filter(|x| x.0 != b.0)
+                .map(|x| format!("; {} {:.3}", x.0, x.1))
+                .collect::<String>()
         ));
     }
     let mut s = out.join("; ");

@@ -9,7 +9,7 @@ use super::sweep::{run_sweep, SweepParams, SweepResult, Truth};
 use crate::denoise::Denoise;
 use crate::error::{Error, Result};
 use crate::gpu::Gpu;
-use crate::magnify::MagnifyParams;
+use crate::magnify::{Magnification, MagnifyParams};
 use crate::metrics;
 use crate::observe::Observer;
 use crate::pyramid::{Depth, Pyramid, PyramidSpec};
@@ -77,6 +77,10 @@ pub struct StudyConfig {
     pub banks: Vec<Pyramid>,
     /// Depths of the fidelity study (every bank at every depth; empty: `magnify`'s).
     pub depths: Vec<Depth>,
+    /// Magnification methods to compare (empty: `magnify`'s own). With more than one, each
+    /// method's report is written into a folder named after it and the top level compares
+    /// them ([`super::report::write_comparison`]).
+    pub magnifications: Vec<Magnification>,
     /// Enhancements, each applied separately.
     pub denoise: Vec<Denoise>,
     /// Trackers.
@@ -215,8 +219,10 @@ pub fn truth_from_reference(
 /// What [`run_study`] produced.
 #[derive(Debug)]
 pub struct StudyOutcome {
-    /// The measurements.
+    /// The measurements (of the first method).
     pub result: SweepResult,
+    /// Every method's measurements, in the order asked.
+    pub methods: Vec<SweepResult>,
     /// Files written into the report directory.
     pub files: Vec<String>,
     /// The report's Markdown page.
@@ -335,7 +341,25 @@ pub fn run_study(
         info.height,
         gpu.summary().adapter
     ));
-    let result = run_sweep(gpu, src.as_mut(), &params, observer)?;
+    let methods = if c.magnifications.is_empty() {
+        vec![params.magnify.magnification]
+    } else {
+        c.magnifications.clone()
+    };
+    let mut results = Vec::new();
+    for (i, &method) in methods.iter().enumerate() {
+        if methods.len() > 1 {
+            observer.message(&format!(
+                "magnification {}/{}: {}",
+                i + 1,
+                methods.len(),
+                method.name()
+            ));
+        }
+        let mut pm = params.clone();
+        pm.magnify.magnification = method;
+        results.push(run_sweep(gpu, src.as_mut(), &pm, observer)?);
+    }
     if builtin && params.wavelength.is_some() && c.wavelength.is_none() {
         notes.push("λ' defaults to the square's side for the built-in synthetic (the object the paper tracks).".into());
     }
@@ -360,6 +384,8 @@ pub fn run_study(
             "variants": combos.iter().map(super::sweep::variant_label).collect::<Vec<_>>(),
             "sigma": m.sigma,
             "temporal": m.temporal,
+            "magnifications": methods.iter().map(|x| x.name()).collect::<Vec<_>>(),
+            "lagrangian_field": methods.iter().find_map(|x| match x { Magnification::Lagrangian(f) => Some(*f), _ => None }),
             "denoise": params.denoise.iter().map(|d| d.name()).collect::<Vec<_>>(),
             "trackers": params.trackers.iter().map(|t| t.name()).collect::<Vec<_>>(),
             "input": match &c.input { StudyInput::Recording(p) => Some(p.clone()), _ => None },
@@ -367,9 +393,23 @@ pub fn run_study(
         },
         "notes": notes,
     });
-    let files = super::report::write_report(output, &result, extra, &notes, c.mm_per_px)?;
+    let files = if results.len() == 1 {
+        super::report::write_report(output, &results[0], extra, &notes, c.mm_per_px)?
+    } else {
+        for r in &results {
+            super::report::write_report(
+                &output.join(&r.magnification),
+                r,
+                extra.clone(),
+                &notes,
+                c.mm_per_px,
+            )?;
+        }
+        super::report::write_comparison(output, &results, extra, &notes, c.mm_per_px)?
+    };
     Ok(StudyOutcome {
-        result,
+        result: results[0].clone(),
+        methods: results,
         files,
         report: output.join("report.md"),
         notes,

@@ -21,7 +21,8 @@ use crate::error::{Error, Result};
 use crate::fft::FftEngine;
 use crate::frame::Frame;
 use crate::gpu::{Gpu, GpuBuffer};
-use crate::magnify::{Magnifier, MagnifyParams};
+use crate::lagrangian::LagrangianMagnifier;
+use crate::magnify::{Magnification, Magnifier, MagnifyParams};
 use crate::metrics;
 use crate::observe::{Observer, Progress};
 use crate::pyramid::{Pyramid, PyramidSpec};
@@ -115,6 +116,8 @@ pub struct VariantResult {
 /// One row of `sweep.csv`.
 #[derive(Clone, Debug, Serialize)]
 pub struct SweepRow {
+    /// Magnification method (eulerian, lagrangian).
+    pub magnification: String,
     /// α.
     pub alpha: f64,
     /// Denoise method.
@@ -148,6 +151,8 @@ pub fn tracker_role(tracker: &str) -> &'static str {
 /// One row of `fits.csv` (Tables 2-3).
 #[derive(Clone, Debug, Serialize)]
 pub struct FitRow {
+    /// Magnification method (eulerian, lagrangian).
+    pub magnification: String,
     /// Denoise method.
     pub denoise: String,
     /// Tracker.
@@ -170,6 +175,8 @@ pub struct FitRow {
 /// What the sweep measured, plus what the report needs to draw.
 #[derive(Clone, Debug, Serialize)]
 pub struct SweepResult {
+    /// Magnification method (eulerian, lagrangian).
+    pub magnification: String,
     /// Frames, width, height, fps.
     pub frames: usize,
     /// Frame width, px.
@@ -371,13 +378,18 @@ pub fn run_sweep(
         observer,
     )?;
     let mut fidelity = vec![main.result.clone()];
-    for (vi, spec) in p.variants.iter().enumerate() {
+    // The pyramid variants are the Eulerian method's; the Lagrangian field has its own pyramid.
+    let variants: &[PyramidSpec] = match mp.magnification {
+        Magnification::Eulerian => &p.variants,
+        Magnification::Lagrangian(_) => &[],
+    };
+    for (vi, spec) in variants.iter().enumerate() {
         let mut vp = mp.clone();
         vp.pyramid = *spec;
         observer.message(&format!(
             "fidelity variant {}/{}: {}",
             vi + 1,
-            p.variants.len(),
+            variants.len(),
             variant_label(spec)
         ));
         let v = run_variant(
@@ -395,6 +407,7 @@ pub fn run_sweep(
     }
     timings.total = t_all.elapsed().as_secs_f64();
     Ok(SweepResult {
+        magnification: mp.magnification.name().to_string(),
         frames,
         width: w,
         height: h,
@@ -422,6 +435,44 @@ pub fn run_sweep(
         peak_frames: main.peak_frames,
         seconds: timings,
     })
+}
+
+/// The magnifier of one variant: Eulerian or Lagrangian, driven alike.
+enum Engine<'g> {
+    Eulerian(Magnifier),
+    Lagrangian(LagrangianMagnifier<'g>),
+}
+
+impl Engine<'_> {
+    fn needs_analysis(&self) -> bool {
+        match self {
+            Engine::Eulerian(m) => m.needs_analysis(),
+            Engine::Lagrangian(m) => m.needs_analysis(),
+        }
+    }
+
+    fn analyse(&mut self, gpu: &Gpu, t: usize, luma: Vec<f32>) -> Result<()> {
+        match self {
+            Engine::Eulerian(m) => m.analyse(gpu, t, &luma),
+            Engine::Lagrangian(m) => {
+                let (w, h) = (m.plan().width, m.plan().height);
+                m.analyse(t, &Frame::grey(w, h, luma))
+            }
+        }
+    }
+
+    fn push(&mut self, gpu: &Gpu, t: usize, luma: Vec<f32>) -> Result<Vec<Vec<f32>>> {
+        match self {
+            Engine::Eulerian(m) => m.push(gpu, t, &luma),
+            Engine::Lagrangian(m) => {
+                let (w, h) = (m.plan().width, m.plan().height);
+                Ok(m.push(t, &Frame::grey(w, h, luma))?
+                    .into_iter()
+                    .map(|f| f.data)
+                    .collect())
+            }
+        }
+    }
 }
 
 /// What every variant of one sweep shares.
@@ -464,7 +515,17 @@ fn run_variant(
     let (roi, axis_x, truth) = (ctx.roi, ctx.axis_x, ctx.truth);
     let p2p = |v: &[f64]| metrics::peak_to_peak(v).unwrap_or(0.0);
     // Magnifier for all α at once; denoisers; one tracker per (α, denoise, tracker).
-    let mut mag = Magnifier::new(gpu, fft, h, w, mp, frames)?;
+    let reference = Frame::grey(w, h, source.read_frame(mp.reference)?.luma());
+    let mut mag = match mp.magnification {
+        Magnification::Eulerian => {
+            let mut m = Magnifier::new(gpu, fft, h, w, mp, frames)?;
+            m.set_reference(gpu, &reference.data)?;
+            Engine::Eulerian(m)
+        }
+        Magnification::Lagrangian(_) => {
+            Engine::Lagrangian(LagrangianMagnifier::new(gpu, fft, &reference, mp, frames)?)
+        }
+    };
     let (bank, plan) = crate::pyramid::FilterBank::for_frame(h, w, &mp.pyramid)?;
     let half_amps: Vec<f64> = p
         .alphas
@@ -472,7 +533,6 @@ fn run_variant(
         .map(|a| 0.5 * (1.0 + a) * ctx.delta)
         .collect();
     let gabor = metrics::gabor::level_gabor(&bank, &half_amps);
-    mag.set_reference(gpu, &source.read_frame(mp.reference)?.luma())?;
     let t0 = Instant::now();
     if mag.needs_analysis() {
         let pb = Progress::new(observer, "analysing", frames as u64);
@@ -480,7 +540,7 @@ fn run_variant(
             if observer.cancelled() {
                 return Err(crate::Error::Cancelled);
             }
-            mag.analyse(gpu, t, &source.read_frame(t)?.luma())?;
+            mag.analyse(gpu, t, source.read_frame(t)?.luma())?;
             pb.inc();
         }
     }
@@ -529,7 +589,7 @@ fn run_variant(
         }
         let f = source.read_frame(t)?;
         let t1 = Instant::now();
-        let outs = mag.push(gpu, t, &f.luma())?;
+        let outs = mag.push(gpu, t, f.luma())?;
         timings.magnify += t1.elapsed().as_secs_f64();
         for (a, out) in outs.into_iter().enumerate() {
             if visuals {
@@ -622,6 +682,7 @@ fn run_variant(
                 let pp = p2p(m);
                 let exp_p2p = p2p(&expected);
                 rows.push(SweepRow {
+                    magnification: mp.magnification.name().to_string(),
                     alpha,
                     denoise: d.name().to_string(),
                     tracker: kind.name().to_string(),
@@ -637,6 +698,7 @@ fn run_variant(
             if als.len() >= 2 {
                 if let Ok(f) = metrics::scaling_factor(ctx.delta_band.max(1e-12), &als, &ps) {
                     fits.push(FitRow {
+                        magnification: mp.magnification.name().to_string(),
                         denoise: d.name().to_string(),
                         tracker: kind.name().to_string(),
                         psi: f.psi,

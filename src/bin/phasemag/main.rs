@@ -170,6 +170,11 @@ fn sweep(a: &SweepArgs) -> Result<()> {
         fps: a.temporal.fps,
         banks: list(a.pyramids.as_deref())?,
         depths: list(a.depths.as_deref())?,
+        magnifications: a
+            .magnifications
+            .split(',')
+            .map(|m| a.field.magnification(m))
+            .collect::<Result<_>>()?,
         denoise: a.denoise_opts.methods(&a.denoise)?,
         trackers: list(Some(&a.trackers))?,
         roi: a.roi.as_deref().map(track::Roi::parse).transpose()?,
