@@ -136,7 +136,7 @@ def magnify(
     max_iter: int = 300,
     magnification: str = "eulerian",
     field_step: int = 4,
-    field_radius: float = 8.0,
+    field_radius: float = 16.0,
 ) -> np.ndarray:
     """Phase-based magnification of a whole clip, as ``phasemag magnify``.
 

@@ -210,6 +210,10 @@ struct FieldGroup {
     _refc: GpuBuffer,
 }
 
+/// One frame's measurement: displacements `(dx, dy)` (frame px) and information matrices
+/// `[Σ w gx², Σ w gx gy, Σ w gy²]` of the measured points.
+pub type Measurement = (Vec<[f64; 2]>, Vec<[f64; 3]>);
+
 /// Measures the displacement of many points per frame (module docs).
 pub struct PhaseField<'g> {
     gpu: &'g Gpu,
@@ -464,10 +468,7 @@ impl<'g> PhaseField<'g> {
     /// rad per frame px): the inverse covariance of `(dx, dy)` up to the phase noise variance,
     /// so its Schur complements say how well each component is determined (an edge fixes only
     /// its normal component).
-    pub fn measure_with_information(
-        &mut self,
-        frame: &Frame,
-    ) -> Result<(Vec<[f64; 2]>, Vec<[f64; 3]>)> {
+    pub fn measure_with_information(&mut self, frame: &Frame) -> Result<Measurement> {
         if frame.width != self.width || frame.height != self.height {
             return Err(Error::param(
                 "frame",

@@ -104,9 +104,7 @@ impl Fill {
         let mut up: Vec<[f64; 2]> = num[top]
             .iter()
             .zip(&self.conf[top])
-            .map(|(n, c)| {
-                [0, 1].map(|i| if c[i] > 0.0 { n[i] / c[i] } else { 0.0 })
-            })
+            .map(|(n, c)| [0, 1].map(|i| if c[i] > 0.0 { n[i] / c[i] } else { 0.0 }))
             .collect();
         for k in (0..top).rev() {
             let (w, h) = self.dims[k];
@@ -114,7 +112,13 @@ impl Fill {
             let mut out = vec![[0.0; 2]; w * h];
             for i in 0..h {
                 for j in 0..w {
-                    let coarse = bilinear(&up, cw, ch, (j as f64 + 0.5) / 2.0 - 0.5, (i as f64 + 0.5) / 2.0 - 0.5);
+                    let coarse = bilinear(
+                        &up,
+                        cw,
+                        ch,
+                        (j as f64 + 0.5) / 2.0 - 0.5,
+                        (i as f64 + 0.5) / 2.0 - 0.5,
+                    );
                     let c = self.conf[k][i * w + j];
                     let n = num[k][i * w + j];
                     for q in 0..2 {
@@ -135,13 +139,7 @@ impl Fill {
 }
 
 /// Mean of the (up to) 2 × 2 children of every coarse node.
-fn push(
-    fine: &[[f64; 2]],
-    w: usize,
-    h: usize,
-    nw: usize,
-    nh: usize,
-) -> Vec<[f64; 2]> {
+fn push(fine: &[[f64; 2]], w: usize, h: usize, nw: usize, nh: usize) -> Vec<[f64; 2]> {
     let mut out = vec![[0.0; 2]; nw * nh];
     for i in 0..nh {
         for j in 0..nw {

@@ -64,7 +64,7 @@ impl Default for FieldSpec {
     fn default() -> Self {
         FieldSpec {
             step_px: 4,
-            radius_px: 8.0,
+            radius_px: 16.0,
         }
     }
 }
@@ -195,7 +195,108 @@ impl Grid {
     /// The filled field `g` (one value per node) at frame position `(x, y)`, bilinear.
     pub fn sample(&self, g: &[[f64; 2]], x: f64, y: f64) -> [f64; 2] {
         let s = self.step as f64;
-        fill::bilinear(g, self.cols, self.rows, (x - self.x0) / s, (y - self.y0) / s)
+        fill::bilinear(
+            g,
+            self.cols,
+            self.rows,
+            (x - self.x0) / s,
+            (y - self.y0) / s,
+        )
+    }
+}
+
+/// The render on the GPU: pipeline and buffers made once, one output per α.
+pub struct Warp {
+    kernel: Arc<Kernel>,
+    src: GpuBuffer,
+    field: GpuBuffer,
+    outs: Vec<(GpuBuffer, GpuBuffer, Bindings)>,
+    groups: [u32; 3],
+    len: usize,
+    nodes: usize,
+}
+
+impl Warp {
+    /// A render of `width × height × planes` frames with the field on `grid`, for each α.
+    pub fn new(
+        gpu: &Gpu,
+        width: usize,
+        height: usize,
+        planes: usize,
+        grid: &Grid,
+        alphas: &[f64],
+    ) -> Result<Warp> {
+        let kernel = gpu.kernel_from(&warp_kernel_source())?;
+        let px = width * height;
+        let src = gpu.buffer("lagrangian frame", (px * planes * 4) as u64)?;
+        let field = gpu.buffer("lagrangian field", (grid.len() * 16) as u64)?;
+        let (groups, grid_x) = gpu.grid(px.div_ceil(WG as usize) as u64)?;
+        let mut outs = Vec::new();
+        for &alpha in alphas {
+            let wp = WarpParams {
+                width: width as u32,
+                height: height as u32,
+                gw: grid.cols as u32,
+                gh: grid.rows as u32,
+                x0: grid.x0 as f32,
+                y0: grid.y0 as f32,
+                inv_step: 1.0 / grid.step as f32,
+                alpha: alpha as f32,
+                iterations: ITERATIONS,
+                planes: planes as u32,
+                grid_x,
+                pad0: 0,
+            };
+            let ub = gpu.buffer_from("lagrangian params", &[wp])?;
+            let dst = gpu.buffer("lagrangian out", (px * planes * 4) as u64)?;
+            let bind = gpu.bind_named(
+                &kernel,
+                &[
+                    ("src", (&src).into()),
+                    ("field", (&field).into()),
+                    ("dst", (&dst).into()),
+                    ("wp", (&ub).into()),
+                ],
+            )?;
+            outs.push((dst, ub, bind));
+        }
+        Ok(Warp {
+            kernel,
+            src,
+            field,
+            outs,
+            groups,
+            len: px * planes,
+            nodes: grid.len(),
+        })
+    }
+
+    /// Render: `planes` (channel planes, `planes × height × width`), the filled field per node
+    /// `(ux, uy, bx, by)`, frame px. One output per α, planar like the input.
+    pub fn run(&self, gpu: &Gpu, planes: &[f32], field: &[[f32; 4]]) -> Result<Vec<Vec<f32>>> {
+        if planes.len() != self.len || field.len() != self.nodes {
+            return Err(Error::param(
+                "frame",
+                format!(
+                    "the render takes {} samples and {} nodes, got {} and {}",
+                    self.len,
+                    self.nodes,
+                    planes.len(),
+                    field.len()
+                ),
+            ));
+        }
+        gpu.write(&self.field, 0, field);
+        gpu.write(&self.src, 0, planes);
+        let mut batch = Batch::new();
+        for (_, _, bind) in &self.outs {
+            batch.dispatch(&self.kernel, bind, self.groups);
+        }
+        gpu.submit(&batch);
+        self.outs
+            .iter()
+            .map(|(dst, _, _)| gpu.read(dst, 0, self.len))
+            .collect()
     }
 }
 
@@ -266,6 +367,15 @@ pub fn confidence(m: [f64; 3]) -> [f64; 2] {
     [(a - b * b / c).max(0.0), (c - b * b / a).max(0.0)]
 }
 
+/// The filled field of one frame, per node (frame px).
+#[derive(Clone, Debug)]
+pub struct NodeField {
+    /// Displacement of the reference's content.
+    pub u: Vec<[f64; 2]>,
+    /// Its band-passed part.
+    pub band: Vec<[f64; 2]>,
+}
+
 enum History {
     /// Per frame, per node: u (measured nodes, zero elsewhere); the band once analysed.
     Ideal {
@@ -290,12 +400,8 @@ pub struct LagrangianMagnifier<'g> {
     height: usize,
     planes: usize,
     history: History,
-    src: GpuBuffer,
-    field_buf: GpuBuffer,
-    outs: Vec<(GpuBuffer, GpuBuffer, Bindings)>,
-    kernel: Arc<Kernel>,
-    groups: [u32; 3],
-    last: Option<(Vec<[f64; 2]>, Vec<[f64; 2]>)>,
+    warp: Warp,
+    last: Option<NodeField>,
     next_measure: usize,
 }
 
@@ -341,40 +447,7 @@ impl<'g> LagrangianMagnifier<'g> {
                 History::Butterworth(ButterworthState::new(&b, 2 * n))
             }
         };
-        let kernel = gpu.kernel_from(&warp_kernel_source())?;
-        let px = w * h;
-        let src = gpu.buffer("lagrangian frame", (px * planes * 4) as u64)?;
-        let field_buf = gpu.buffer("lagrangian field", (n * 16) as u64)?;
-        let (groups, grid_x) = gpu.grid(px.div_ceil(WG as usize) as u64)?;
-        let mut outs = Vec::new();
-        for &alpha in &params.alphas {
-            let wp = WarpParams {
-                width: w as u32,
-                height: h as u32,
-                gw: plan.grid.cols as u32,
-                gh: plan.grid.rows as u32,
-                x0: plan.grid.x0 as f32,
-                y0: plan.grid.y0 as f32,
-                inv_step: 1.0 / plan.grid.step as f32,
-                alpha: alpha as f32,
-                iterations: ITERATIONS,
-                planes: planes as u32,
-                grid_x,
-                pad0: 0,
-            };
-            let ub = gpu.buffer_from("lagrangian params", &[wp])?;
-            let dst = gpu.buffer("lagrangian out", (px * planes * 4) as u64)?;
-            let bind = gpu.bind_named(
-                &kernel,
-                &[
-                    ("src", (&src).into()),
-                    ("field", (&field_buf).into()),
-                    ("dst", (&dst).into()),
-                    ("wp", (&ub).into()),
-                ],
-            )?;
-            outs.push((dst, ub, bind));
-        }
+        let warp = Warp::new(gpu, w, h, planes, &plan.grid, &params.alphas)?;
         Ok(LagrangianMagnifier {
             gpu,
             params: params.clone(),
@@ -386,11 +459,7 @@ impl<'g> LagrangianMagnifier<'g> {
             height: h,
             planes,
             history,
-            src,
-            field_buf,
-            outs,
-            kernel,
-            groups,
+            warp,
             last: None,
             next_measure: 0,
         })
@@ -485,7 +554,7 @@ impl<'g> LagrangianMagnifier<'g> {
     }
 
     /// The filled fields `(u, band)` per node of the last frame pushed.
-    pub fn last_field(&self) -> Option<&(Vec<[f64; 2]>, Vec<[f64; 2]>)> {
+    pub fn last_field(&self) -> Option<&NodeField> {
         self.last.as_ref()
     }
 
@@ -518,7 +587,10 @@ impl<'g> LagrangianMagnifier<'g> {
                 let conv = |v: &[[f32; 2]]| -> Vec<[f64; 2]> {
                     v.iter().map(|x| [x[0] as f64, x[1] as f64]).collect()
                 };
-                (conv(&u[t * n..(t + 1) * n]), conv(&band[t * n..(t + 1) * n]))
+                (
+                    conv(&u[t * n..(t + 1) * n]),
+                    conv(&band[t * n..(t + 1) * n]),
+                )
             }
             History::Butterworth(_) => {
                 let u = self.measure(t, frame)?;
@@ -538,20 +610,12 @@ impl<'g> LagrangianMagnifier<'g> {
             .zip(&bf)
             .map(|(u, b)| [u[0] as f32, u[1] as f32, b[0] as f32, b[1] as f32])
             .collect();
-        self.gpu.write(&self.field_buf, 0, &packed);
-        self.gpu.write(&self.src, 0, &planar(frame));
-        let mut batch = Batch::new();
-        for (_, _, bind) in &self.outs {
-            batch.dispatch(&self.kernel, bind, self.groups);
-        }
-        self.gpu.submit(&batch);
-        let mut frames = Vec::with_capacity(self.outs.len());
-        for (dst, _, _) in &self.outs {
-            let data: Vec<f32> = self.gpu.read(dst, 0, self.width * self.height * self.planes)?;
-            frames.push(interleaved(self.width, self.height, self.planes, &data));
-        }
-        self.last = Some((uf, bf));
-        Ok(frames)
+        let outs = self.warp.run(self.gpu, &planar(frame), &packed)?;
+        self.last = Some(NodeField { u: uf, band: bf });
+        Ok(outs
+            .iter()
+            .map(|d| interleaved(self.width, self.height, self.planes, d))
+            .collect())
     }
 }
 
@@ -600,6 +664,7 @@ fn interleaved(w: usize, h: usize, planes: usize, data: &[f32]) -> Frame {
 /// The render's CPU twin in f64 (tests): frame planes `src` (`planes × h × w`), filled nodes
 /// `u` and `b` on `grid`, factor `alpha`; the same inverse map and Catmull-Rom sampling as the
 /// kernel.
+#[allow(clippy::too_many_arguments)]
 pub fn warp_reference(
     src: &[f64],
     width: usize,
@@ -635,7 +700,10 @@ pub fn warp_reference(
                 y[0] - x[0] - uu[0] - alpha * bb[0],
                 y[1] - x[1] - uu[1] - alpha * bb[1],
             ];
-            (r[0] * r[0] + r[1] * r[1], [y[0] - uu[0] - alpha * bb[0], y[1] - uu[1] - alpha * bb[1]])
+            (
+                r[0] * r[0] + r[1] * r[1],
+                [y[0] - uu[0] - alpha * bb[0], y[1] - uu[1] - alpha * bb[1]],
+            )
         };
         for _ in 0..ITERATIONS {
             let (r2, next) = resid(x);

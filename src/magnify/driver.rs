@@ -450,7 +450,9 @@ pub fn magnify_frames(
     let reference = read(params.reference)?;
     let (w, h) = (reference.width, reference.height);
     if let super::Magnification::Lagrangian(_) = params.magnification {
-        return magnify_lagrangian(gpu, fft, job, frames, &reference, read, write, observer, start);
+        return magnify_lagrangian(
+            gpu, fft, job, frames, &reference, read, write, observer, start,
+        );
     }
     let plan = Magnifier::plan(gpu, fft, h, w, params, frames, &job.engine)?;
     if plan.ideal_passes.len() > 1 {

@@ -40,7 +40,8 @@ fn series_key(d: &str, t: &str) -> String {
 /// `summary.json` (parameters, adapter, notes). Returns the list of files written.
 /// `sweep.csv` of one or several sweeps (one per magnification method).
 pub fn sweep_csv(results: &[SweepResult], mm_per_px: Option<f64>) -> String {
-    let mut s = String::from("magnification,alpha,denoise,tracker,p2p_px,expected_px,error_pct,trac");
+    let mut s =
+        String::from("magnification,alpha,denoise,tracker,p2p_px,expected_px,error_pct,trac");
     if mm_per_px.is_some() {
         s.push_str(",p2p_mm,expected_mm");
     }
@@ -103,7 +104,10 @@ pub fn write_report(
         Ok(())
     };
 
-    put("sweep.csv", sweep_csv(std::slice::from_ref(r), mm_per_px).as_bytes())?;
+    put(
+        "sweep.csv",
+        sweep_csv(std::slice::from_ref(r), mm_per_px).as_bytes(),
+    )?;
     put("fits.csv", fits_csv(std::slice::from_ref(r)).as_bytes())?;
 
     // fidelity.csv: every pyramid variant × enhancement × tracker; fidelity_alpha.csv per α;
@@ -1016,7 +1020,11 @@ fn comparison_markdown(results: &[SweepResult], notes: &[String]) -> String {
     for fig in ["frames.png", "slices.png"] {
         let _ = write!(m, "|");
         for r in results {
-            let _ = write!(m, " ![{} {fig}]({}/{fig}) |", r.magnification, r.magnification);
+            let _ = write!(
+                m,
+                " ![{} {fig}]({}/{fig}) |",
+                r.magnification, r.magnification
+            );
         }
         let _ = writeln!(m);
     }

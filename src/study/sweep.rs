@@ -439,8 +439,8 @@ pub fn run_sweep(
 
 /// The magnifier of one variant: Eulerian or Lagrangian, driven alike.
 enum Engine<'g> {
-    Eulerian(Magnifier),
-    Lagrangian(LagrangianMagnifier<'g>),
+    Eulerian(Box<Magnifier>),
+    Lagrangian(Box<LagrangianMagnifier<'g>>),
 }
 
 impl Engine<'_> {
@@ -520,11 +520,11 @@ fn run_variant(
         Magnification::Eulerian => {
             let mut m = Magnifier::new(gpu, fft, h, w, mp, frames)?;
             m.set_reference(gpu, &reference.data)?;
-            Engine::Eulerian(m)
+            Engine::Eulerian(Box::new(m))
         }
-        Magnification::Lagrangian(_) => {
-            Engine::Lagrangian(LagrangianMagnifier::new(gpu, fft, &reference, mp, frames)?)
-        }
+        Magnification::Lagrangian(_) => Engine::Lagrangian(Box::new(LagrangianMagnifier::new(
+            gpu, fft, &reference, mp, frames,
+        )?)),
     };
     let (bank, plan) = crate::pyramid::FilterBank::for_frame(h, w, &mp.pyramid)?;
     let half_amps: Vec<f64> = p

@@ -14,6 +14,7 @@ mod denoise_gpu;
 mod denoise_shaders;
 mod faults;
 mod fft_gpu;
+mod lagrangian;
 mod long_stream;
 mod magnify_gpu;
 mod metrics;

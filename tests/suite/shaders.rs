@@ -487,6 +487,11 @@ fn host_structs_match_wgsl() {
         phasemag::track::phase::kernel_source().wgsl(),
         [hb, wb, r0, r1, c0, c1, sx, sy, dx, dy, pad0, pad1]
     );
+    layout_matches!(
+        phasemag::lagrangian::WarpParams,
+        phasemag::lagrangian::warp_kernel_source().wgsl(),
+        [width, height, gw, gh, x0, y0, inv_step, alpha, iterations, planes, grid_x, pad0]
+    );
     use phasemag::denoise::DenoiseParams;
     layout_matches!(
         DenoiseParams,

@@ -82,15 +82,20 @@ fn reduced_sweep_writes_a_consistent_report() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next().unwrap(),
-        "alpha,denoise,tracker,p2p_px,expected_px,error_pct,trac"
+        "magnification,alpha,denoise,tracker,p2p_px,expected_px,error_pct,trac"
     );
+    // Without --magnifications every row is the default method's; drop the column.
     let rows: Vec<Vec<String>> = lines
-        .map(|l| l.split(',').map(String::from).collect())
+        .map(|l| {
+            let c: Vec<String> = l.split(',').map(String::from).collect();
+            assert_eq!(c[0], "eulerian");
+            c[1..].to_vec()
+        })
         .collect();
     let fits = std::fs::read_to_string(out.join("fits.csv")).unwrap();
     let mut checked = 0;
     for l in fits.lines().skip(1) {
-        let c: Vec<&str> = l.split(',').collect();
+        let c: Vec<&str> = l.split(',').skip(1).collect();
         let (d, t) = (c[0], c[1]);
         let psi: f64 = c[2].parse().unwrap();
         let r2: f64 = c[3].parse().unwrap();

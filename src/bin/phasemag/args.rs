@@ -102,7 +102,7 @@ pub struct FieldArgs {
     #[arg(long, default_value_t = 4)]
     pub field_step: usize,
     /// Lagrangian: half-width of each node's phase window, px.
-    #[arg(long, default_value_t = 8.0)]
+    #[arg(long, default_value_t = 16.0)]
     pub field_radius: f64,
 }
 

@@ -1,0 +1,354 @@
+//! Lagrangian magnification: the fill (pure), the render kernel against its f64 twin, the
+//! field against the synthetic's truth, and the magnified motion measured by independent
+//! trackers (KLT, intensity-weighted centroid) against (1 + α) times the in-band motion.
+
+use phasemag::fft::FftEngine;
+use phasemag::frame::Frame;
+use phasemag::lagrangian::{warp_reference, FieldSpec, Fill, Grid, LagrangianMagnifier, Warp};
+use phasemag::magnify::{Magnification, MagnifyParams, Temporal};
+use phasemag::track::{make_tracker, Roi, TrackerKind, TrackerOptions};
+use phasemag::video::synth::{SynthParams, SynthSource};
+use phasemag::video::FrameSource;
+
+use crate::common::{gpu, Rng};
+
+#[test]
+fn fill_keeps_confident_nodes_and_fills_holes_from_them() {
+    let (w, h) = (37, 23);
+    let mut rng = Rng::new(3);
+    // Confidence at a few scattered nodes only; a constant field must come back constant.
+    let conf: Vec<[f64; 2]> = (0..w * h)
+        .map(|_| {
+            if rng.next() > 0.4 {
+                [1.0 + rng.next(), 0.0]
+            } else {
+                [0.0; 2]
+            }
+        })
+        .collect();
+    let fill = Fill::new(w, h, &conf);
+    assert!(fill.levels() >= 6, "{} levels", fill.levels());
+    let vals = vec![[1.5, -7.0]; w * h];
+    let out = fill.apply(&vals);
+    for v in &out {
+        assert!((v[0] - 1.5).abs() < 1e-12, "{v:?}");
+        // No confidence at all in y: filled with 0.
+        assert_eq!(v[1], 0.0);
+    }
+    // A varying field: nodes at or above τ (half the median confidence) keep their value
+    // exactly; the others lie within the range of the confident ones.
+    let mut conf2 = vec![[0.0; 2]; w * h];
+    let mut vals2 = vec![[0.0; 2]; w * h];
+    for i in 0..h {
+        for j in 0..w {
+            let k = i * w + j;
+            if (i + 2 * j) % 7 == 0 {
+                conf2[k] = [2.0, 2.0];
+            }
+            vals2[k] = [(j as f64 * 0.3).sin(), (i as f64 * 0.2).cos()];
+        }
+    }
+    let out = Fill::new(w, h, &conf2).apply(&vals2);
+    for k in 0..w * h {
+        for c in 0..2 {
+            if conf2[k][c] > 0.0 {
+                assert!((out[k][c] - vals2[k][c]).abs() < 1e-12);
+            } else {
+                assert!(out[k][c].abs() <= 1.0 + 1e-9, "{}", out[k][c]);
+            }
+        }
+    }
+}
+
+#[test]
+fn warp_kernel_matches_f64_reference() {
+    let Some(g) = gpu() else { return };
+    let (w, h, planes) = (61, 37, 3);
+    let grid = Grid::new(w, h, 4).unwrap();
+    let pts = grid.points();
+    // A smooth field (|∇(u + α b)| < 1, so the inverse map converges) and a random image.
+    let u: Vec<[f64; 2]> = pts
+        .iter()
+        .map(|&(x, y)| [1.2 * (x / 9.0).sin(), -0.7 * (y / 7.0).cos()])
+        .collect();
+    let b: Vec<[f64; 2]> = pts
+        .iter()
+        .map(|&(x, y)| [0.8 * (y / 11.0).cos(), 0.5 * (x / 13.0).sin()])
+        .collect();
+    let mut rng = Rng::new(11);
+    let img: Vec<f64> = (0..w * h * planes).map(|_| rng.next() + 0.5).collect();
+    let alphas = [0.0, 1.5, 3.0];
+    let warp = Warp::new(g, w, h, planes, &grid, &alphas).unwrap();
+    let packed: Vec<[f32; 4]> = u
+        .iter()
+        .zip(&b)
+        .map(|(u, b)| [u[0] as f32, u[1] as f32, b[0] as f32, b[1] as f32])
+        .collect();
+    let img32: Vec<f32> = img.iter().map(|&v| v as f32).collect();
+    let outs = warp.run(g, &img32, &packed).unwrap();
+    for (a, out) in alphas.iter().zip(&outs) {
+        let want = warp_reference(&img, w, h, planes, &grid, &u, &b, *a);
+        let err = out
+            .iter()
+            .zip(&want)
+            .map(|(x, y)| (*x as f64 - y).abs())
+            .fold(0.0, f64::max);
+        // f32 sampling positions (≈ 1e-5 px) times the image's slope (≤ 1.5 per px) plus f32
+        // rounding of the 16-tap sum.
+        assert!(err < 2e-4, "α {a}: max |GPU − f64| {err}");
+        if *a == 0.0 {
+            // α = 0 renders the frame itself.
+            let id = out
+                .iter()
+                .zip(&img32)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
+            assert!(id < 1e-6, "α = 0 is not the identity: {id}");
+        }
+    }
+    // Wrong sizes are refused, not read out of bounds.
+    assert!(warp.run(g, &img32[1..], &packed).is_err());
+}
+
+/// A small Table 1-like clip: 300×150, a 110 px square, `p2p` px at 5 Hz, 125 fps, 50 frames.
+fn clip(p2p: f64, texture: bool) -> SynthParams {
+    SynthParams {
+        width: 300,
+        height: 150,
+        box_size: 110.0,
+        p2p,
+        frames: 50,
+        texture,
+        background_texture: texture,
+        ..SynthParams::default()
+    }
+}
+
+struct Measured {
+    /// Per α: (KLT p2p, weighted-centroid p2p), px along x.
+    p2p: Vec<(f64, f64)>,
+    /// RMS field error at the top-half-confidence nodes whose window sees one motion, px.
+    field_rms: f64,
+    /// RMS error of the filled field at masked nodes inside the square, px.
+    filled_rms: f64,
+}
+
+fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measured {
+    let g = gpu().expect("gpu");
+    let fft = FftEngine::new(g);
+    let mut src = SynthSource::new(sp).unwrap();
+    let mut mp = MagnifyParams::new(0.0, (4.0, 6.0), sp.fps);
+    mp.alphas = alphas.to_vec();
+    mp.temporal = temporal;
+    let spec = FieldSpec::default();
+    mp.magnification = Magnification::Lagrangian(spec);
+    let reference = src.read_frame(0).unwrap();
+    let mut lag = LagrangianMagnifier::new(g, &fft, &reference, &mp, sp.frames).unwrap();
+    if lag.needs_analysis() {
+        for t in 0..sp.frames {
+            lag.analyse(t, &src.read_frame(t).unwrap()).unwrap();
+        }
+    }
+    let half = sp.box_size / 2.0;
+    let (cx, cy) = (sp.width as f64 / 2.0, sp.height as f64 / 2.0);
+    let reach = (1.0 + alphas.iter().cloned().fold(0.0, f64::max)) * sp.p2p / 2.0;
+    // Flat: around the square's path (the trackers see its edges). Textured: inside the
+    // square at all times (KLT follows its texture, not the static background's).
+    let roi = if sp.background_texture {
+        Roi {
+            x: (cx - half + reach + 4.0) as usize,
+            y: (cy - half + 4.0) as usize,
+            w: (sp.box_size - 2.0 * reach - 8.0) as usize,
+            h: (sp.box_size - 8.0) as usize,
+        }
+    } else {
+        Roi {
+            x: (cx - half - reach - 8.0) as usize,
+            y: (cy - half - 8.0) as usize,
+            w: (sp.box_size + 2.0 * reach + 16.0) as usize,
+            h: (sp.box_size + 16.0) as usize,
+        }
+    };
+    let opts = TrackerOptions {
+        roi: Some(roi),
+        ..Default::default()
+    };
+    let grid = lag.plan().grid;
+    let conf = lag.confidence().to_vec();
+    let mut cx_sorted: Vec<f64> = conf.iter().map(|c| c[0]).filter(|c| *c > 0.0).collect();
+    cx_sorted.sort_by(|a, b| a.total_cmp(b));
+    let median = cx_sorted[cx_sorted.len() / 2];
+    let radius = spec.radius_px;
+    let mut trackers: Vec<Vec<Box<dyn phasemag::track::Tracker>>> = Vec::new();
+    let mut hist = vec![(Vec::new(), Vec::new()); alphas.len()];
+    let (mut e2, mut n2, mut f2, mut m2) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for t in 0..sp.frames {
+        let f = src.read_frame(t).unwrap();
+        let outs = lag.push(t, &f).unwrap();
+        if t == 0 {
+            for o in &outs {
+                trackers.push(
+                    [TrackerKind::Klt, TrackerKind::CentroidWeighted]
+                        .iter()
+                        .map(|&k| make_tracker(k, o, &opts, None).unwrap())
+                        .collect(),
+                );
+            }
+        }
+        for (a, o) in outs.iter().enumerate() {
+            hist[a].0.push(trackers[a][0].track(o).unwrap().dx);
+            hist[a].1.push(trackers[a][1].track(o).unwrap().dx);
+        }
+        let (d, _) = sp.displacement(sp.time(t), 1.0);
+        let u = &lag.last_field().unwrap().u;
+        for (k, (x, y)) in grid.points().into_iter().enumerate() {
+            // Signed distance to the square's boundary at rest (> 0 inside).
+            let inside = (half - (x - cx).abs()).min(half - (y - cy).abs());
+            // Flat background: every node with structure sees the square's edges. Textured
+            // background: a node sees one motion when its window and the band's reach (one
+            // wavelength, 4·2^L px) lie on one side of the boundary.
+            let reach = radius + 4.0 * (1u64 << lag.level()) as f64;
+            let truth = if !sp.background_texture || inside > reach {
+                Some(d)
+            } else if inside < -reach {
+                Some(0.0)
+            } else {
+                None
+            };
+            if let (true, Some(truth)) = (conf[k][0] >= median, truth) {
+                e2 += (u[k][0] - truth).powi(2);
+                n2 += 1.0;
+            }
+            if conf[k] == [0.0; 2] && inside > radius {
+                f2 += (u[k][0] - d).powi(2);
+                m2 += 1.0;
+            }
+        }
+    }
+    let p2p = |v: &[f64]| {
+        v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
+    };
+    Measured {
+        p2p: hist.iter().map(|(k, c)| (p2p(k), p2p(c))).collect(),
+        field_rms: (e2 / n2.max(1.0)).sqrt(),
+        filled_rms: (f2 / m2.max(1.0)).sqrt(),
+    }
+}
+
+/// The in-band peak-to-peak of the synthetic's truth (ideal band-pass, 4-6 Hz).
+fn inband(sp: &SynthParams) -> f64 {
+    let truth: Vec<f64> = phasemag::video::synth::truth(sp)
+        .iter()
+        .map(|r| r.2)
+        .collect();
+    let b = phasemag::temporal::ideal_bandpass(&truth, sp.fps, 4.0, 6.0).unwrap();
+    b.iter().cloned().fold(f64::MIN, f64::max) - b.iter().cloned().fold(f64::MAX, f64::min)
+}
+
+#[test]
+fn lagrangian_magnifies_a_rigid_square_faithfully() {
+    if gpu().is_none() {
+        return;
+    }
+    let sp = clip(1.74, false);
+    let alphas = [0.0, 10.0, 30.0];
+    let m = run_lagrangian(&sp, &alphas, Temporal::Ideal);
+    let band = inband(&sp);
+    eprintln!(
+        "flat: field RMS {:.4} px, filled {:.4} px, p2p {:?}",
+        m.field_rms, m.filled_rms, m.p2p
+    );
+    // Measured 0.014 px, and 0.013 px for the filled interior.
+    assert!(m.field_rms < 0.02, "field RMS error {} px", m.field_rms);
+    assert!(
+        m.filled_rms < 0.03,
+        "filled interior RMS error {} px",
+        m.filled_rms
+    );
+    for (a, (klt, cw)) in alphas.iter().zip(&m.p2p) {
+        let want = sp.p2p + a * band;
+        // α = 30 is beyond the Eq. 19 bound for this square (λ' = 110 px, δ' = 1.74 px: α < 30.6,
+        // so α_max < 30 with ε = 1).
+        assert!(
+            (klt / want - 1.0).abs() < 0.03,
+            "α {a}: KLT {klt} vs {want}"
+        );
+        assert!(
+            (cw / want - 1.0).abs() < 0.05,
+            "α {a}: centroid {cw} vs {want}"
+        );
+    }
+}
+
+#[test]
+fn lagrangian_on_textured_background_streams_with_butterworth() {
+    if gpu().is_none() {
+        return;
+    }
+    let sp = clip(1.74, true);
+    let alphas = [0.0, 10.0];
+    let ideal = run_lagrangian(&sp, &alphas, Temporal::Ideal);
+    eprintln!(
+        "textured: field RMS {:.4} px, p2p {:?}",
+        ideal.field_rms, ideal.p2p
+    );
+    // Measured 0.053 px: background windows within about two wavelengths of the square's
+    // strong edge follow a part of its motion.
+    assert!(
+        ideal.field_rms < 0.08,
+        "field RMS error {} px",
+        ideal.field_rms
+    );
+    let want = sp.p2p + 10.0 * inband(&sp);
+    // Inside a textured object on a textured background only KLT applies (a centroid needs
+    // the object segmented from its background).
+    let klt = ideal.p2p[1].0;
+    assert!((klt / want - 1.0).abs() < 0.03, "KLT {klt} vs {want}");
+    // Butterworth streams (one pass): the expected motion is the truth plus α times the truth
+    // through the same causal filter (its transient included).
+    let bw = run_lagrangian(&sp, &alphas, Temporal::Butterworth { order: 2 });
+    let truth: Vec<f64> = phasemag::video::synth::truth(&sp)
+        .iter()
+        .map(|r| r.2)
+        .collect();
+    let filt = phasemag::temporal::Butterworth::bandpass(2, sp.fps, 4.0, 6.0)
+        .unwrap()
+        .filter(&truth);
+    let expected: Vec<f64> = truth.iter().zip(&filt).map(|(t, f)| t + 10.0 * f).collect();
+    let want_bw = expected.iter().cloned().fold(f64::MIN, f64::max)
+        - expected.iter().cloned().fold(f64::MAX, f64::min);
+    let (klt_bw, _) = bw.p2p[1];
+    assert!(
+        (klt_bw / want_bw - 1.0).abs() < 0.03,
+        "Butterworth KLT {klt_bw} vs {want_bw}"
+    );
+    // α = 0 leaves the motion as it is.
+    assert!((bw.p2p[0].0 / sp.p2p - 1.0).abs() < 0.02, "{:?}", bw.p2p[0]);
+}
+
+#[test]
+fn lagrangian_refuses_bad_input_clearly() {
+    let Some(g) = gpu() else { return };
+    let fft = FftEngine::new(g);
+    let mut mp = MagnifyParams::new(5.0, (4.0, 6.0), 125.0);
+    mp.magnification = Magnification::Lagrangian(FieldSpec {
+        step_px: 0,
+        radius_px: 8.0,
+    });
+    let e = mp.validate().unwrap_err().to_string();
+    assert!(e.contains("field-step"), "{e}");
+    mp.magnification = Magnification::Lagrangian(FieldSpec::default());
+    // A flat frame has no structure to measure.
+    let flat = Frame::grey(64, 48, vec![0.5; 64 * 48]);
+    let e = LagrangianMagnifier::new(g, &fft, &flat, &mp, 10)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(e.contains("structure"), "{e}");
+    // The ideal filter's history over the budget: a clear error naming the way out.
+    mp.state_budget_bytes = 1000;
+    let e = phasemag::lagrangian::LagrangianPlan::new(64, 48, 1, &mp, &FieldSpec::default(), 10)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("butterworth") && e.contains("field-step"), "{e}");
+}
