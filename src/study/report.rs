@@ -1007,6 +1007,28 @@ fn comparison_markdown(results: &[SweepResult], notes: &[String]) -> String {
         }
         let _ = writeln!(m);
     }
+    if results.len() >= 2 {
+        let _ = writeln!(
+            m,
+            "\n## Agreement between the methods\n\nTRAC (Eq. 23) between the tracked histories of {} and {} at each α (no enhancement): 1 = the same motion, shape and phase.\n",
+            results[0].magnification, results[1].magnification
+        );
+        let _ = writeln!(m, "| α | tracker | TRAC |\n|---|---|---|");
+        for (a, d, t, h0) in &results[0].histories {
+            if d != "none" || results[0].alphas[*a] == 0.0 {
+                continue;
+            }
+            if let Some((_, _, _, h1)) = results[1]
+                .histories
+                .iter()
+                .find(|x| x.0 == *a && &x.1 == d && &x.2 == t)
+            {
+                if let Ok(v) = crate::metrics::trac(h0, h1) {
+                    let _ = writeln!(m, "| {} | {t} | {v:.4} |", results[0].alphas[*a]);
+                }
+            }
+        }
+    }
     let _ = writeln!(m, "\n## Side by side\n");
     let _ = writeln!(
         m,

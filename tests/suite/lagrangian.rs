@@ -352,3 +352,79 @@ fn lagrangian_refuses_bad_input_clearly() {
         .to_string();
     assert!(e.contains("butterworth") && e.contains("field-step"), "{e}");
 }
+
+/// Non-rigid motion: the cantilever synthetic (three bending modes) magnified in mode 1's band.
+/// The intensity-weighted centroid of two parts of the bar (near the tip and mid-span): the
+/// in-band part of the tracked motion within 5 % of (1 + α) times the true in-band deflection
+/// there, Lagrangian.
+#[test]
+fn lagrangian_magnifies_each_part_of_a_bending_bar() {
+    use phasemag::video::cantilever::{Cantilever, CantileverParams};
+    let Some(g) = gpu() else { return };
+    let fft = FftEngine::new(g);
+    let cp = CantileverParams {
+        frames: 128,
+        ..CantileverParams::default()
+    };
+    let mut src = Cantilever::new(cp.clone()).unwrap();
+    let (x0, len) = src.span();
+    let (h, frames) = (cp.height, cp.frames);
+    let alpha = 4.0;
+    let band = (13.5, 17.5);
+    let frames_in: Vec<Frame> = (0..frames).map(|t| src.read_frame(t).unwrap()).collect();
+    let parts = [("tip", 0.8, 0.95), ("mid-span", 0.4, 0.55)];
+    let bp = |v: &[f64]| phasemag::temporal::ideal_bandpass(v, cp.fps, band.0, band.1).unwrap();
+    let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+    // Eulerian magnification of the same clip measured 0.70 at both parts (run once, not
+    // here: it takes most of a minute on lavapipe).
+    for method in [Magnification::Lagrangian(FieldSpec::default())] {
+        let mut mp = MagnifyParams::new(alpha, band, cp.fps);
+        mp.magnification = method;
+        let mut out: Vec<Frame> = Vec::with_capacity(frames);
+        phasemag::magnify::driver::magnify_clip(
+            g,
+            &fft,
+            &mp,
+            &phasemag::denoise::Denoise::None,
+            frames,
+            |t| Ok(frames_in[t].clone()),
+            |_, _, f| {
+                out.push(f);
+                Ok(())
+            },
+        )
+        .unwrap();
+        for (name, a, b) in parts {
+            let (xa, xb) = (x0 + a * len, x0 + b * len);
+            // The bright bar and the dark background around it over those columns: the
+            // intensity-weighted centroid follows the bar's mean deflection there.
+            let roi = Roi {
+                x: xa as usize,
+                y: h / 2 - 28,
+                w: (xb - xa) as usize,
+                h: 56,
+            };
+            let opts = TrackerOptions {
+                roi: Some(roi),
+                ..Default::default()
+            };
+            let mut tracker =
+                make_tracker(TrackerKind::CentroidWeighted, &out[0], &opts, None).unwrap();
+            let measured: Vec<f64> = out.iter().map(|f| tracker.track(f).unwrap().dy).collect();
+            let truth: Vec<f64> = (0..frames)
+                .map(|k| {
+                    (roi.x..roi.x + roi.w)
+                        .map(|j| src.deflection(j as f64 + 0.5, k))
+                        .sum::<f64>()
+                        / roi.w as f64
+                })
+                .collect();
+            let ratio = rms(&bp(&measured)) / ((1.0 + alpha) * rms(&bp(&truth)));
+            eprintln!(
+                "{} {name}: in-band measured / (1+α)·true = {ratio:.4}",
+                method.name()
+            );
+            assert!((ratio - 1.0).abs() < 0.05, "{name}: {ratio}");
+        }
+    }
+}
