@@ -1,10 +1,14 @@
 //! Magnification throughput: frames/s for the Table 1 size (1000 wide × 500 high, half-octave,
-//! 8 orientations, ideal and Butterworth) and 1024×1024, plus GPU time per stage (timestamps).
+//! 8 orientations, ideal and Butterworth) and 1024×1024, plus GPU time per stage (timestamps);
+//! Lagrangian magnification at the Table 1 size beside it (Butterworth: each frame measures the
+//! field, filters, fills and renders, the whole per-frame cost).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use phasemag::fft::FftEngine;
+use phasemag::frame::Frame;
 use phasemag::gpu::Gpu;
-use phasemag::magnify::{Magnifier, MagnifyParams, Temporal};
+use phasemag::lagrangian::{FieldSpec, LagrangianMagnifier};
+use phasemag::magnify::{Magnification, Magnifier, MagnifyParams, Temporal};
 use phasemag::video::synth::{render_frame, SynthParams};
 
 fn bench_size(
@@ -52,6 +56,32 @@ fn bench_size(
     });
 }
 
+fn bench_lagrangian(c: &mut Criterion, gpu: &Gpu, fft: &FftEngine, w: usize, h: usize) {
+    let sp = SynthParams {
+        width: w,
+        height: h,
+        box_size: (h as f64 * 0.44).round(),
+        ..SynthParams::default()
+    };
+    let frames: Vec<Frame> = (0..25).map(|t| render_frame(&sp, sp.time(t))).collect();
+    let mut p = MagnifyParams::new(10.0, (4.0, 6.0), 125.0);
+    p.temporal = Temporal::Butterworth { order: 2 };
+    p.magnification = Magnification::Lagrangian(FieldSpec::default());
+    let clip = 1 << 20;
+    let mut lag = LagrangianMagnifier::new(gpu, fft, &frames[0], &p, clip).unwrap();
+    let mut t = 0;
+    c.bench_function(
+        &format!("magnify {w}x{h} lagrangian Butterworth (one frame)"),
+        |b| {
+            b.iter(|| {
+                let out = lag.push(t, &frames[t % frames.len()]).unwrap();
+                t += 1;
+                out
+            })
+        },
+    );
+}
+
 fn benches(c: &mut Criterion) {
     let Ok(gpu) = Gpu::new() else {
         eprintln!("no GPU adapter: magnify benchmarks skipped");
@@ -62,6 +92,7 @@ fn benches(c: &mut Criterion) {
     for temporal in [Temporal::Butterworth { order: 2 }, Temporal::Ideal] {
         bench_size(c, &gpu, &fft, 1000, 500, temporal);
     }
+    bench_lagrangian(c, &gpu, &fft, 1000, 500);
     bench_size(
         c,
         &gpu,

@@ -239,7 +239,7 @@ def sweep(output: "os.PathLike[str] | str", input: "Optional[os.PathLike[str] | 
     ``fits.csv`` as dicts of numpy columns.
 
     options (the CLI's names with ``_``): alphas ("0:12:1"), band (Hz), fps, pyramid, pyramids,
-    depths, denoise ("none,wiener,tvd"), trackers ("centroid,klt,phase"), roi (x, y, w, h px),
+    depths, denoise ("none,wiener,tvd"), trackers ("centroid,centroid-weighted,klt,phase"), roi (x, y, w, h px),
     axis ("x"/"y"), epsilon, wavelength (px), truth / reference (CSV paths), mm_per_px, scale and
     frames (the built-in synthetic), max_iter (TVD), magnifications ("eulerian",
     "lagrangian" or both: each method's report in a folder named after it, the tables of

@@ -906,7 +906,7 @@ fn denoise<'py>(
 /// The α-sweep study into `output`; returns the report folder (the Python side reads its
 /// tables).
 #[pyfunction]
-#[pyo3(signature = (output, input=None, alphas="0:12:1", band=None, fps=None, pyramid="half-octave", pyramids=None, depths=None, denoise="none,wiener,tvd", trackers="centroid,klt,phase", roi=None, axis=None, epsilon=1.0, wavelength=None, truth=None, reference=None, mm_per_px=None, scale=1.0, frames=None, max_iter=300, magnifications="eulerian", field_step=4, field_radius=16.0))]
+#[pyo3(signature = (output, input=None, alphas="0:12:1", band=None, fps=None, pyramid="half-octave", pyramids=None, depths=None, denoise="none,wiener,tvd", trackers="centroid,centroid-weighted,klt,phase", roi=None, axis=None, epsilon=1.0, wavelength=None, truth=None, reference=None, mm_per_px=None, scale=1.0, frames=None, max_iter=300, magnifications="eulerian", field_step=4, field_radius=16.0))]
 #[allow(clippy::too_many_arguments)]
 fn sweep(
     py: Python<'_>,

@@ -79,6 +79,19 @@ def test_magnify_equals_the_cli(clip, tmp_path, temporal):
     assert np.abs(got3 - got).max() <= 1e-6
 
 
+def test_lagrangian_magnify_equals_the_cli(clip, tmp_path):
+    out = tmp_path / "cli"
+    cli("magnify", clip, "-o", out, "--alpha", 8, "--band", "4,6", "--magnification",
+        "lagrangian", "--field-step", 2)
+    want = frames_of(out)
+    got = phasemag.magnify(frames_of(clip), alpha=8, band=(4, 6), fps=25,
+                           magnification="lagrangian", field_step=2)
+    assert got.shape == want.shape == (40, 48, 64)
+    assert np.abs(got - want).max() <= 1e-5
+    with pytest.raises(ValueError, match="magnification"):
+        phasemag.magnify(frames_of(clip), alpha=8, band=(4, 6), fps=25, magnification="x")
+
+
 def test_magnifier_streams_what_magnify_computes(clip):
     frames = frames_of(clip)
     whole = phasemag.magnify(frames, alpha=8, band=(4, 6), fps=25, temporal="butterworth")
@@ -124,9 +137,12 @@ def test_denoise_equals_the_cli(clip, tmp_path):
 
 def test_sweep_returns_its_tables(tmp_path):
     r = phasemag.sweep(tmp_path / "rep", scale=0.2, frames=25, alphas="0,3", denoise="none",
-                       trackers="centroid,phase", pyramid="octave")
+                       trackers="centroid,phase", pyramid="octave",
+                       magnifications="eulerian,lagrangian")
     assert Path(r["report"], "report.md").is_file()
-    assert sorted(r["sweep"]["alpha"]) == [0, 0, 3, 3]
+    assert Path(r["report"], "lagrangian", "report.html").is_file()
+    assert sorted(r["sweep"]["alpha"]) == [0, 0, 0, 0, 3, 3, 3, 3]
+    assert set(r["sweep"]["magnification"]) == {"eulerian", "lagrangian"}
     assert set(r["fits"]["role"]) == {"independent", "consistency check"}
 
 

@@ -641,7 +641,11 @@ pub struct SweepArgs {
     #[arg(long, default_value = "none,wiener,tvd", help_heading = "Sweep")]
     pub denoise: String,
     /// Trackers, a list of centroid, centroid-weighted, klt, phase.
-    #[arg(long, default_value = "centroid,klt,phase", help_heading = "Sweep")]
+    #[arg(
+        long,
+        default_value = "centroid,centroid-weighted,klt,phase",
+        help_heading = "Sweep"
+    )]
     pub trackers: String,
     /// Region of interest "x,y,w,h", px (built-in synthetic: around the square's path).
     #[arg(long, help_heading = "Sweep")]
