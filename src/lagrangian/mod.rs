@@ -8,11 +8,11 @@
 //!
 //! 1. **Field.** The phase-based displacement ([`crate::field::PhaseField`], on the GPU, coarse
 //!    to fine) at the nodes of a grid over the whole frame ([`FieldSpec::step_px`], 4 px by
-//!    default, each node's window [`FieldSpec::radius_px`] px), expressed in the **reference
-//!    frame's pixels**: `u(x)` is where the content at reference position `x` has moved in frame
-//!    `t`. Each component's confidence is its information from the phase (the Schur
-//!    complement of the normal equations, [`confidence`]): local amplitude squared times the
-//!    squared local spatial frequency, the inverse variance of that component.
+//!    default; each node's window ±[`FieldSpec::radius_px`], 16 px by default), expressed in
+//!    the **reference frame's pixels**: `u(x)` is where the content at reference position `x`
+//!    has moved in frame `t`. Each component's confidence is its information from the phase
+//!    (the Schur complement of the normal equations, [`confidence`]): local amplitude squared
+//!    times the squared local spatial frequency, the inverse variance of that component.
 //! 2. **Fill.** Nodes without structure are filled by confidence-weighted multi-scale
 //!    normalised convolution ([`fill`]): push-pull rather than one Gaussian kernel because flat
 //!    interiors can be far wider than any kernel that would not blur the measured field. The
@@ -490,8 +490,8 @@ impl<'g> LagrangianMagnifier<'g> {
             return Err(Error::param(
                 "frames",
                 format!(
-                    "the displacement field is measured in order: frame {t} came after frame {}",
-                    self.next_measure as i64 - 1
+                    "the displacement field is measured frame by frame in order: expected frame {}, got frame {t}",
+                    self.next_measure
                 ),
             ));
         }

@@ -368,11 +368,16 @@ pub fn write_report(
             .unwrap_or(0)
     };
     let all_alphas = &r.alphas;
-    let pick = [
+    let mut pick = [
         nearest(0.0),
         nearest(r.alpha_max / 2.0),
         nearest(r.alpha_max),
     ];
+    // A sweep far below α_max would show its largest α twice: spread the panels over it.
+    if pick[1] == pick[2] || pick[1] == pick[0] {
+        let n = all_alphas.len();
+        pick = [pick[0], n / 2, n - 1];
+    }
     // Time history at α_max/2 (Fig. 17): ideal vs tracked (first tracker, no enhancement).
     {
         let a = pick[1];
