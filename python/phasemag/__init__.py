@@ -135,7 +135,7 @@ def magnify(
     tol: float = 1e-4,
     max_iter: int = 300,
     magnification: str = "eulerian",
-    field_step: int = 4,
+    field_step: int = 8,
     field_radius: float = 16.0,
 ) -> np.ndarray:
     """Phase-based magnification of a whole clip, as ``phasemag magnify``.

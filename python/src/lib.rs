@@ -460,7 +460,7 @@ fn denoise_of(
 
 /// Magnify a clip; float32 frames in [0, 1], same shape as the input.
 #[pyfunction]
-#[pyo3(signature = (frames, alpha, band, fps=None, pyramid="half-octave", orientations=None, depth="auto", temporal="ideal", order=2, sigma=0.0, attenuate=false, reference_frame=0, keep_highpass=false, denoise=None, window=(15, 15), noise=None, lambda_=0.2, tol=1e-4, max_iter=300, magnification="eulerian", field_step=4, field_radius=16.0))]
+#[pyo3(signature = (frames, alpha, band, fps=None, pyramid="half-octave", orientations=None, depth="auto", temporal="ideal", order=2, sigma=0.0, attenuate=false, reference_frame=0, keep_highpass=false, denoise=None, window=(15, 15), noise=None, lambda_=0.2, tol=1e-4, max_iter=300, magnification="eulerian", field_step=8, field_radius=16.0))]
 #[allow(clippy::too_many_arguments)]
 fn magnify<'py>(
     py: Python<'py>,
@@ -906,7 +906,7 @@ fn denoise<'py>(
 /// The α-sweep study into `output`; returns the report folder (the Python side reads its
 /// tables).
 #[pyfunction]
-#[pyo3(signature = (output, input=None, alphas="0:12:1", band=None, fps=None, pyramid="half-octave", pyramids=None, depths=None, denoise="none,wiener,tvd", trackers="centroid,centroid-weighted,klt,phase", roi=None, axis=None, epsilon=1.0, wavelength=None, truth=None, reference=None, mm_per_px=None, scale=1.0, frames=None, max_iter=300, magnifications="eulerian", field_step=4, field_radius=16.0))]
+#[pyo3(signature = (output, input=None, alphas="0:12:1", band=None, fps=None, pyramid="half-octave", pyramids=None, depths=None, denoise="none,wiener,tvd", trackers="centroid,centroid-weighted,klt,phase", roi=None, axis=None, epsilon=1.0, wavelength=None, truth=None, reference=None, mm_per_px=None, scale=1.0, frames=None, max_iter=300, magnifications="eulerian", field_step=8, field_radius=16.0))]
 #[allow(clippy::too_many_arguments)]
 fn sweep(
     py: Python<'_>,

@@ -7,7 +7,7 @@
 //! `(1 + α)` times the in-band motion for any α, as long as the field is right:
 //!
 //! 1. **Field.** The phase-based displacement ([`crate::field::PhaseField`], on the GPU, coarse
-//!    to fine) at the nodes of a grid over the whole frame ([`FieldSpec::step_px`], 4 px by
+//!    to fine) at the nodes of a grid over the whole frame ([`FieldSpec::step_px`], 8 px by
 //!    default; each node's window ±[`FieldSpec::radius_px`], 16 px by default), expressed in
 //!    the **reference frame's pixels**: `u(x)` is where the content at reference position `x`
 //!    has moved in frame `t`. Each component's confidence is its information from the phase
@@ -63,7 +63,7 @@ pub struct FieldSpec {
 impl Default for FieldSpec {
     fn default() -> Self {
         FieldSpec {
-            step_px: 4,
+            step_px: 8,
             radius_px: 16.0,
         }
     }

@@ -258,7 +258,7 @@ fn lagrangian_magnifies_a_rigid_square_faithfully() {
         "flat: field RMS {:.4} px, filled {:.4} px, p2p {:?}",
         m.field_rms, m.filled_rms, m.p2p
     );
-    // Measured 0.014 px, and 0.013 px for the filled interior.
+    // Measured 0.017 px, and 0.016 px for the filled interior.
     assert!(m.field_rms < 0.02, "field RMS error {} px", m.field_rms);
     assert!(
         m.filled_rms < 0.03,
@@ -292,7 +292,7 @@ fn lagrangian_on_textured_background_streams_with_butterworth() {
         "textured: field RMS {:.4} px, p2p {:?}",
         ideal.field_rms, ideal.p2p
     );
-    // Measured 0.053 px: background windows within about two wavelengths of the square's
+    // Measured 0.024 px: background windows within about two wavelengths of the square's
     // strong edge follow a part of its motion.
     assert!(
         ideal.field_rms < 0.08,

@@ -99,7 +99,7 @@ pub struct TemporalArgs {
 pub struct FieldArgs {
     /// Lagrangian: grid step between displacement-field nodes, px (1 = every pixel; the
     /// field is bilinear between nodes).
-    #[arg(long, default_value_t = 4)]
+    #[arg(long, default_value_t = 8)]
     pub field_step: usize,
     /// Lagrangian: half-width of each node's phase window, px.
     #[arg(long, default_value_t = 16.0)]
