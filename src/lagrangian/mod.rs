@@ -334,7 +334,7 @@ impl LagrangianPlan {
         };
         if history_bytes > params.state_budget_bytes {
             return Err(Error::param(
-                "state-budget",
+                "max-state-mib",
                 format!(
                     "the Lagrangian ideal filter holds the field of every frame: {:.0} MiB for {} nodes × {frames} frames, over the {:.0} MiB budget; use --temporal butterworth (it streams) or a coarser --field-step",
                     history_bytes as f64 / 1048576.0,
@@ -478,6 +478,13 @@ impl<'g> LagrangianMagnifier<'g> {
     /// The field's measurement level (0 = finest).
     pub fn level(&self) -> usize {
         self.field.level()
+    }
+
+    /// Butterworth: start the stream at frame `t` (a shard's warm-up start, or where a resumed
+    /// run picks up) instead of frame 0. The field's temporal prior starts afresh there.
+    pub fn start_at(&mut self, t: usize) {
+        self.next_measure = t;
+        self.field.reset_history();
     }
 
     /// The ideal filter needs every frame's field before the first output.

@@ -653,7 +653,9 @@ fn magnify_lagrangian(
         }
         range.start
     } else {
-        range.start - job.warmup.min(range.start)
+        let first = range.start - job.warmup.min(range.start);
+        lag.start_at(first);
+        first
     };
     let pb = Progress::new(observer, "magnifying", (range.end - first) as u64);
     for t in first..range.end {

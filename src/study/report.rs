@@ -876,9 +876,13 @@ fn method_title(m: &str) -> &'static str {
     }
 }
 
-/// Measured / expected peak-to-peak of a row.
+/// Measured / expected peak-to-peak of a row (NaN when nothing was expected).
 fn ratio(x: &super::sweep::SweepRow) -> f64 {
-    x.p2p_px / x.expected_px
+    if x.expected_px > 0.0 {
+        x.p2p_px / x.expected_px
+    } else {
+        f64::NAN
+    }
 }
 
 /// The comparison of several magnification methods over the same sweep: `sweep.csv` and
@@ -925,7 +929,12 @@ pub fn write_comparison(
     )?;
     let md = comparison_markdown(results, notes);
     put("report.md", md.as_bytes())?;
-    let html = crate::html::markdown_page("phasemag sweep: Eulerian and Lagrangian", &md, dir)?;
+    let names: Vec<&str> = results.iter().map(|r| r.magnification.as_str()).collect();
+    let html = crate::html::markdown_page(
+        &format!("phasemag sweep: {}", names.join(" and ")),
+        &md,
+        dir,
+    )?;
     put("report.html", html.as_bytes())?;
     Ok(written)
 }
@@ -1089,7 +1098,7 @@ fn comparison_findings(results: &[SweepResult]) -> String {
                 .rows
                 .iter()
                 .filter(|x| x.denoise == "none" && x.tracker == f.tracker && x.alpha > 0.0)
-                .find(|x| (ratio(x) - 1.0).abs() > 0.05)
+                .find(|x| ratio(x).is_finite() && (ratio(x) - 1.0).abs() > 0.05)
             {
                 broken.push(format!(
                     "{} from α = {} (measured / expected {:.3})",

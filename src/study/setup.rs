@@ -341,11 +341,16 @@ pub fn run_study(
         info.height,
         gpu.summary().adapter
     ));
-    let methods = if c.magnifications.is_empty() {
-        vec![params.magnify.magnification]
-    } else {
-        c.magnifications.clone()
-    };
+    let mut methods: Vec<Magnification> = Vec::new();
+    for m in &c.magnifications {
+        // One report folder per method: a method named twice runs once.
+        if !methods.iter().any(|x| x.name() == m.name()) {
+            methods.push(*m);
+        }
+    }
+    if methods.is_empty() {
+        methods.push(params.magnify.magnification);
+    }
     let mut results = Vec::new();
     for (i, &method) in methods.iter().enumerate() {
         if methods.len() > 1 {

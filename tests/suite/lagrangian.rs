@@ -428,3 +428,59 @@ fn lagrangian_magnifies_each_part_of_a_bending_bar() {
         }
     }
 }
+
+/// A Butterworth shard (frames 110..120 after a 90-frame warm-up) streams from its warm-up
+/// start and gives the whole run's frames once the filter has settled.
+#[test]
+fn lagrangian_butterworth_shard_matches_the_whole_run() {
+    use phasemag::magnify::driver::{magnify_frames, MagnifyJob};
+    let Some(g) = gpu() else { return };
+    let fft = FftEngine::new(g);
+    let sp = SynthParams {
+        frames: 120,
+        ..clip(1.74, false)
+    };
+    let mut src = SynthSource::new(&sp).unwrap();
+    let frames: Vec<Frame> = (0..sp.frames).map(|t| src.read_frame(t).unwrap()).collect();
+    let mut mp = MagnifyParams::new(10.0, (4.0, 6.0), sp.fps);
+    mp.temporal = Temporal::Butterworth { order: 2 };
+    mp.magnification = Magnification::Lagrangian(FieldSpec::default());
+    let run = |job: &MagnifyJob| {
+        let mut out = std::collections::BTreeMap::new();
+        magnify_frames(
+            g,
+            &fft,
+            job,
+            sp.frames,
+            |t| Ok(frames[t].clone()),
+            |t, _, f| {
+                out.insert(t, f);
+                Ok(())
+            },
+            &phasemag::observe::Quiet,
+        )
+        .unwrap();
+        out
+    };
+    let whole = run(&MagnifyJob::new(mp.clone()));
+    let shard = run(&MagnifyJob {
+        range: Some(110..120),
+        warmup: 90,
+        ..MagnifyJob::new(mp)
+    });
+    assert_eq!(
+        shard.keys().copied().collect::<Vec<_>>(),
+        (110..120).collect::<Vec<_>>()
+    );
+    for (t, f) in &shard {
+        let diff = f
+            .data
+            .iter()
+            .zip(&whole[t].data)
+            .map(|(a, b)| (a - b).abs() as f64)
+            .sum::<f64>()
+            / f.data.len() as f64;
+        // Measured at most 6.8e-4 (the filter state still settling).
+        assert!(diff < 2e-3, "frame {t}: mean |shard − whole| {diff}");
+    }
+}
