@@ -620,24 +620,25 @@ impl<'g> LagrangianMagnifier<'g> {
         let outs = self.warp.run(self.gpu, &planar(frame), &packed)?;
         self.last = Some(NodeField { u: uf, band: bf });
         Ok(outs
-            .iter()
+            .into_iter()
             .map(|d| interleaved(self.width, self.height, self.planes, d))
             .collect())
     }
 }
 
-fn grey(f: &Frame) -> Frame {
+/// The frame itself when grey, else its luma (no copy of a grey frame).
+fn grey(f: &Frame) -> std::borrow::Cow<'_, Frame> {
     if f.channels == 1 {
-        f.clone()
+        std::borrow::Cow::Borrowed(f)
     } else {
-        Frame::grey(f.width, f.height, f.luma())
+        std::borrow::Cow::Owned(Frame::grey(f.width, f.height, f.luma()))
     }
 }
 
-/// Channel planes of an interleaved frame.
-fn planar(f: &Frame) -> Vec<f32> {
+/// Channel planes of an interleaved frame (a grey frame is its own plane).
+fn planar(f: &Frame) -> std::borrow::Cow<'_, [f32]> {
     if f.channels == 1 {
-        return f.data.clone();
+        return std::borrow::Cow::Borrowed(&f.data);
     }
     let n = f.width * f.height;
     let mut out = vec![0.0f32; n * f.channels];
@@ -646,13 +647,13 @@ fn planar(f: &Frame) -> Vec<f32> {
             out[c * n + i] = *v;
         }
     }
-    out
+    out.into()
 }
 
-fn interleaved(w: usize, h: usize, planes: usize, data: &[f32]) -> Frame {
+fn interleaved(w: usize, h: usize, planes: usize, data: Vec<f32>) -> Frame {
     let n = w * h;
     if planes == 1 {
-        return Frame::grey(w, h, data.to_vec());
+        return Frame::grey(w, h, data);
     }
     let mut out = vec![0.0f32; n * planes];
     for i in 0..n {

@@ -132,6 +132,23 @@ where
     })
 }
 
+/// A check that frame `t` has the size and channels of `reference` (frame `index`).
+fn same_shape(reference: &Frame, index: usize) -> impl Fn(&Frame, usize) -> Result<()> + Sync + '_ {
+    move |f: &Frame, t: usize| {
+        let (w, h, c) = (reference.width, reference.height, reference.channels);
+        if f.width != w || f.height != h || f.channels != c {
+            return Err(Error::param(
+                "input",
+                format!(
+                    "frame {t} is {}×{}×{}, frame {index} is {w}×{h}×{c}",
+                    f.width, f.height, f.channels
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// How to magnify a clip: the magnification, the enhancement, which frames, how the engine runs.
 #[derive(Clone, Debug)]
 pub struct MagnifyJob {
@@ -482,18 +499,7 @@ pub fn magnify_frames(
     let setup_s = start.elapsed().as_secs_f64();
     let (decode, encode, on_gpu) = (Busy::default(), Busy::default(), Busy::default());
     let mut frames_read = 0;
-    let check = |f: &Frame, t: usize| -> Result<()> {
-        if f.width != w || f.height != h || f.channels != reference.channels {
-            return Err(Error::param(
-                "input",
-                format!(
-                    "frame {t} is {}×{}×{}, frame {} is {w}×{h}×{}",
-                    f.width, f.height, f.channels, params.reference, reference.channels
-                ),
-            ));
-        }
-        Ok(())
-    };
+    let check = same_shape(&reference, params.reference);
     if mag.needs_analysis() {
         let pb = Progress::new(observer, "analysing", frames as u64);
         with_reader(0..frames, &mut read, &check, &decode, |(t, y, _)| {
@@ -623,18 +629,7 @@ fn magnify_lagrangian(
     ));
     let setup_s = start.elapsed().as_secs_f64();
     let (mut decode_s, mut gpu_s, mut encode_s, mut frames_read) = (0.0, 0.0, 0.0, 0);
-    let check = |f: &Frame, t: usize| -> Result<()> {
-        if f.width != w || f.height != h || f.channels != reference.channels {
-            return Err(Error::param(
-                "input",
-                format!(
-                    "frame {t} is {}×{}×{}, frame {} is {w}×{h}×{}",
-                    f.width, f.height, f.channels, params.reference, reference.channels
-                ),
-            ));
-        }
-        Ok(())
-    };
+    let check = same_shape(reference, params.reference);
     let first = if lag.needs_analysis() {
         let pb = Progress::new(observer, "measuring the field", frames as u64);
         for t in 0..frames {

@@ -89,6 +89,28 @@ pub fn fits_csv(results: &[SweepResult]) -> String {
     s
 }
 
+/// A report folder and the names of the files written into it (each written atomically).
+struct ReportFiles<'a> {
+    dir: &'a Path,
+    written: Vec<String>,
+}
+
+impl<'a> ReportFiles<'a> {
+    fn create(dir: &'a Path) -> Result<Self> {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        Ok(ReportFiles {
+            dir,
+            written: Vec::new(),
+        })
+    }
+
+    fn put(&mut self, name: &str, bytes: &[u8]) -> Result<()> {
+        write_atomic(&self.dir.join(name), bytes)?;
+        self.written.push(name.to_string());
+        Ok(())
+    }
+}
+
 pub fn write_report(
     dir: &Path,
     r: &SweepResult,
@@ -96,19 +118,13 @@ pub fn write_report(
     notes: &[String],
     mm_per_px: Option<f64>,
 ) -> Result<Vec<String>> {
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let mut written = Vec::new();
-    let mut put = |name: &str, bytes: &[u8]| -> Result<()> {
-        write_atomic(&dir.join(name), bytes)?;
-        written.push(name.to_string());
-        Ok(())
-    };
+    let mut files = ReportFiles::create(dir)?;
 
-    put(
+    files.put(
         "sweep.csv",
         sweep_csv(std::slice::from_ref(r), mm_per_px).as_bytes(),
     )?;
-    put("fits.csv", fits_csv(std::slice::from_ref(r)).as_bytes())?;
+    files.put("fits.csv", fits_csv(std::slice::from_ref(r)).as_bytes())?;
 
     // fidelity.csv: every pyramid variant × enhancement × tracker; fidelity_alpha.csv per α;
     // gabor_levels.csv: the Gabor model of each variant's levels.
@@ -138,7 +154,7 @@ pub fn write_report(
             );
         }
     }
-    put("fidelity.csv", s.as_bytes())?;
+    files.put("fidelity.csv", s.as_bytes())?;
     let mut s = String::from("variant,alpha,denoise,tracker,p2p_px,expected_px,ratio\n");
     for v in &r.fidelity {
         for x in &v.rows {
@@ -155,7 +171,7 @@ pub fn write_report(
             );
         }
     }
-    put("fidelity_alpha.csv", s.as_bytes())?;
+    files.put("fidelity_alpha.csv", s.as_bytes())?;
     let mut s = String::from("variant,level,omega0_cpp,sigma_px,shift_px,l1_relative\n");
     for v in &r.fidelity {
         for l in &v.gabor {
@@ -168,7 +184,7 @@ pub fn write_report(
             }
         }
     }
-    put("gabor_levels.csv", s.as_bytes())?;
+    files.put("gabor_levels.csv", s.as_bytes())?;
 
     // summary.json
     let mut summary = serde_json::to_value(r).expect("serialisable");
@@ -177,7 +193,7 @@ pub fn write_report(
             obj.insert(k, v);
         }
     }
-    put(
+    files.put(
         "summary.json",
         serde_json::to_string_pretty(&summary)
             .expect("serialisable")
@@ -231,7 +247,7 @@ pub fn write_report(
             &series,
         )
         .map_err(|e| plot_err(&path, e))?;
-        written.push("fidelity.png".into());
+        files.written.push("fidelity.png".into());
     }
     // Plots.
     let combos: Vec<(String, String)> = {
@@ -279,7 +295,7 @@ pub fn write_report(
         let path = dir.join(name);
         plots::line_plot(&path, title, "magnification factor α", y, &series)
             .map_err(|e| plot_err(&path, e))?;
-        written.push(name.to_string());
+        files.written.push(name.to_string());
         Ok(())
     };
     plot(
@@ -341,7 +357,7 @@ pub fn write_report(
             &scaled,
         )
         .map_err(|e| plot_err(&p1, e))?;
-        written.push("scaled_vs_alpha.png".into());
+        files.written.push("scaled_vs_alpha.png".into());
         let p2 = dir.join("scaled_abs_error.png");
         plots::line_plot(
             &p2,
@@ -351,7 +367,7 @@ pub fn write_report(
             &abs_err,
         )
         .map_err(|e| plot_err(&p2, e))?;
-        written.push("scaled_abs_error.png".into());
+        files.written.push("scaled_abs_error.png".into());
     }
     // α indices for the figure triple: 0, α_max/2, α_max (nearest in the sweep).
     let nearest = |target: f64| {
@@ -410,7 +426,7 @@ pub fn write_report(
             &series,
         )
         .map_err(|e| plot_err(&path, e))?;
-        written.push("history_alpha_half_max.png".into());
+        files.written.push("history_alpha_half_max.png".into());
     }
     // Frames at α = 0, α_max/2, α_max (Figs. 11a/15a).
     if r.peak_frames.iter().all(|f| !f.is_empty()) {
@@ -434,7 +450,7 @@ pub fn write_report(
             1.0,
         )
         .map_err(|e| plot_err(&path, e))?;
-        written.push("frames.png".into());
+        files.written.push("frames.png".into());
     }
     // Spatiotemporal slices and their power spectra (Figs. 7-8) with ΔE.
     let mut delta_e = Vec::new();
@@ -476,7 +492,7 @@ pub fn write_report(
             "intensity",
         )
         .map_err(|e| plot_err(&p1, e))?;
-        written.push("slices.png".into());
+        files.written.push("slices.png".into());
         let p2 = dir.join("slice_spectra.png");
         plots::heatmap_row_labeled(
             &p2,
@@ -488,18 +504,16 @@ pub fn write_report(
             "log10 power",
         )
         .map_err(|e| plot_err(&p2, e))?;
-        written.push("slice_spectra.png".into());
+        files.written.push("slice_spectra.png".into());
     }
 
     // report.md
     let md = report_markdown(r, notes, &delta_e);
-    write_atomic(&dir.join("report.md"), md.as_bytes())?;
-    written.push("report.md".into());
+    files.put("report.md", md.as_bytes())?;
     // The same report as one self-contained page (figures embedded).
     let html = crate::html::markdown_page("phasemag sweep report", &md, dir)?;
-    write_atomic(&dir.join("report.html"), html.as_bytes())?;
-    written.push("report.html".into());
-    Ok(written)
+    files.put("report.html", html.as_bytes())?;
+    Ok(files.written)
 }
 
 fn report_markdown(r: &SweepResult, notes: &[String], delta_e: &[(f64, f64)]) -> String {
@@ -897,15 +911,9 @@ pub fn write_comparison(
     notes: &[String],
     mm_per_px: Option<f64>,
 ) -> Result<Vec<String>> {
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let mut written = Vec::new();
-    let mut put = |name: &str, bytes: &[u8]| -> Result<()> {
-        write_atomic(&dir.join(name), bytes)?;
-        written.push(name.to_string());
-        Ok(())
-    };
-    put("sweep.csv", sweep_csv(results, mm_per_px).as_bytes())?;
-    put("fits.csv", fits_csv(results).as_bytes())?;
+    let mut files = ReportFiles::create(dir)?;
+    files.put("sweep.csv", sweep_csv(results, mm_per_px).as_bytes())?;
+    files.put("fits.csv", fits_csv(results).as_bytes())?;
     let summary = serde_json::json!({
         "methods": results.iter().map(|r| serde_json::json!({
             "magnification": r.magnification,
@@ -921,22 +929,22 @@ pub fn write_comparison(
         "alphas": results[0].alphas,
         "extra": extra,
     });
-    put(
+    files.put(
         "summary.json",
         serde_json::to_string_pretty(&summary)
             .unwrap_or_default()
             .as_bytes(),
     )?;
     let md = comparison_markdown(results, notes);
-    put("report.md", md.as_bytes())?;
+    files.put("report.md", md.as_bytes())?;
     let names: Vec<&str> = results.iter().map(|r| r.magnification.as_str()).collect();
     let html = crate::html::markdown_page(
         &format!("phasemag sweep: {}", names.join(" and ")),
         &md,
         dir,
     )?;
-    put("report.html", html.as_bytes())?;
-    Ok(written)
+    files.put("report.html", html.as_bytes())?;
+    Ok(files.written)
 }
 
 fn comparison_markdown(results: &[SweepResult], notes: &[String]) -> String {
