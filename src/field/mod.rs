@@ -150,8 +150,9 @@ pub fn grid_points(
     Ok(pts)
 }
 
-/// Read points in the format [`write_points`] writes (`point,x_px,y_px,masked`; `masked` is
-/// recomputed). Every point must lie inside the `width × height` frame.
+/// Read points in the format `phasemag modes` writes (`points.csv`: columns `x_px` and `y_px`
+/// are read; `masked` and `axes` are recomputed). Every point must lie inside the
+/// `width × height` frame.
 pub fn read_points(path: &Path, width: usize, height: usize) -> Result<Vec<(f64, f64)>> {
     let t = crate::util::Table::read(path)?;
     let (xs, ys) = match (t.column("x_px"), t.column("y_px")) {
@@ -185,20 +186,6 @@ pub fn read_points(path: &Path, width: usize, height: usize) -> Result<Vec<(f64,
     Ok(pts)
 }
 
-/// Write `point,x_px,y_px,masked,amplitude` (whole or not at all).
-pub fn write_points(path: &Path, points: &[FieldPoint]) -> Result<()> {
-    use std::fmt::Write as _;
-    let mut s = String::from("point,x_px,y_px,masked,amplitude\n");
-    for (k, p) in points.iter().enumerate() {
-        let _ = writeln!(
-            s,
-            "{k},{},{},{},{:.6e}",
-            p.x, p.y, p.masked as u8, p.amplitude
-        );
-    }
-    crate::util::write_atomic(path, s.as_bytes())
-}
-
 struct FieldGroup {
     level: usize,
     count: usize,
@@ -208,6 +195,18 @@ struct FieldGroup {
     fp: FieldParams,
     grid: [u32; 3],
     _refc: GpuBuffer,
+}
+
+/// Per-component confidence from a point's information matrix `[Σw gx², Σw gx gy, Σw gy²]`:
+/// the Schur complements (what each component keeps once the other is free), with the phase
+/// solver's ridge.
+pub fn confidence(m: [f64; 3]) -> [f64; 2] {
+    let ridge = 1e-6 * (m[0] + m[2]);
+    let (a, b, c) = (m[0] + ridge, m[1], m[2] + ridge);
+    if !(a > 0.0 && c > 0.0) {
+        return [0.0; 2];
+    }
+    [(a - b * b / c).max(0.0), (c - b * b / a).max(0.0)]
 }
 
 /// One frame's measurement: displacements `(dx, dy)` (frame px) and information matrices

@@ -355,18 +355,6 @@ impl LagrangianPlan {
     }
 }
 
-/// Per-component confidence from a point's information matrix `[Σw gx², Σw gx gy, Σw gy²]`:
-/// the Schur complements (what each component keeps once the other is free), with the phase
-/// solver's ridge.
-pub fn confidence(m: [f64; 3]) -> [f64; 2] {
-    let ridge = 1e-6 * (m[0] + m[2]);
-    let (a, b, c) = (m[0] + ridge, m[1], m[2] + ridge);
-    if !(a > 0.0 && c > 0.0) {
-        return [0.0; 2];
-    }
-    [(a - b * b / c).max(0.0), (c - b * b / a).max(0.0)]
-}
-
 /// The filled field of one frame, per node (frame px).
 #[derive(Clone, Debug)]
 pub struct NodeField {
@@ -433,7 +421,7 @@ impl<'g> LagrangianMagnifier<'g> {
         field.reset_history();
         let mut conf = vec![[0.0; 2]; n];
         for (&p, m) in field.active().iter().zip(&info) {
-            conf[p] = confidence(*m);
+            conf[p] = crate::field::confidence(*m);
         }
         let fill = Fill::new(plan.grid.cols, plan.grid.rows, &conf);
         let history = match params.temporal {

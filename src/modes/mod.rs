@@ -51,6 +51,11 @@ pub const TRANSPOSE_BUDGET: usize = 256 << 20;
 pub const PEAK_FACTOR: f64 = 10.0;
 /// Two peaks of the first singular value whose vectors agree this well (MAC) are one mode.
 pub const SAME_MODE_MAC: f64 = 0.8;
+/// A component of a point is analysed where its information (the Schur complement of the
+/// point's phase least squares) is at least this fraction of the point's stronger component:
+/// its noise is then at most √10 ≈ 3.2 times the other's. Along a straight edge the image fixes
+/// only the normal component, and the tangential one is noise (px of it on a horizontal beam).
+pub const AXIS_INFORMATION: f64 = 0.1;
 
 /// Which displacement components the analysis uses.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -191,8 +196,12 @@ pub struct ModesResult {
     pub points: Vec<FieldPoint>,
     /// Indices of the measured points.
     pub measured: Vec<usize>,
-    /// Channels (measured points × axes).
+    /// Channels analysed (components of measured points).
     pub channels: usize,
+    /// Per channel: the measured point (index into [`Self::measured`]) and the component
+    /// (0 = x, 1 = y). A component is left out where the image fixes only the other one
+    /// (see [`AXIS_INFORMATION`]).
+    pub channel_map: Vec<(usize, usize)>,
     /// Suggested bands (strongest first).
     pub bands: Vec<Band>,
     /// Modes (by frequency).
@@ -387,8 +396,24 @@ pub fn run_modes(
     ));
     let measured: Vec<usize> = field.active().to_vec();
     let np = measured.len();
-    let comps = p.axis.components();
-    let nch = np * comps.len();
+    // Which components each point determines: the reference measured against itself gives
+    // every point's information matrix (then the field starts afresh).
+    let (_, info) = field.measure_with_information(&reference)?;
+    field.reset_history();
+    let channel_map = channels_of(&info, p.axis.components());
+    if channel_map.is_empty() {
+        return Err(Error::param(
+            "roi",
+            "no point fixes the chosen --axis (the image there has structure only along it): choose another --axis or a ROI across edges",
+        ));
+    }
+    let dropped = np * p.axis.components().len() - channel_map.len();
+    if dropped > 0 {
+        observer.message(&format!(
+            "{dropped} point components left out of the analysis: there the image fixes only the other axis (information below {AXIS_INFORMATION} of the point's stronger axis)"
+        ));
+    }
+    let nch = channel_map.len();
     let lines = seg / 2 + 1;
     let nl = hi - lo + 1;
     let hop = seg / 2;
@@ -428,10 +453,8 @@ pub fn run_modes(
             row.extend_from_slice(&(v[1] as f32).to_le_bytes());
         }
         npy.write_all(&row).map_err(|e| Error::io(&npy_path, e))?;
-        for (pi, v) in d.iter().enumerate() {
-            for (ci, &c) in comps.iter().enumerate() {
-                ring[pi * comps.len() + ci][t % seg] = v[c];
-            }
+        for (r, &(q, c)) in ring.iter_mut().zip(&channel_map) {
+            r[t % seg] = d[q][c];
         }
         if t + 1 >= seg && (t + 1 - seg) % hop == 0 && done_segments < segments {
             let start = t + 1 - seg;
@@ -567,7 +590,7 @@ pub fn run_modes(
                     *a += b * rot * s1[l];
                 }
             }
-            let shape = normalised_shape(&acc, np, comps);
+            let shape = normalised_shape(&acc, np, &channel_map);
             Mode {
                 mode: i + 1,
                 frequency_hz: fit.frequency_hz,
@@ -629,6 +652,7 @@ pub fn run_modes(
         points: field.points().to_vec(),
         measured,
         channels: nch,
+        channel_map,
         bands,
         modes,
         frequencies_hz: (0..lines).map(|l| l as f64 * df).collect(),
@@ -718,14 +742,33 @@ fn magnify_modes(
     Ok(())
 }
 
-/// Shape per point from a first singular vector over `comps`: unit largest component
-/// magnitude, that component real and positive.
-fn normalised_shape(u: &[Complex<f64>], np: usize, comps: &[usize]) -> Vec<[Complex<f64>; 2]> {
-    let mut out = vec![[Complex::new(0.0, 0.0); 2]; np];
-    for (p, o) in out.iter_mut().enumerate() {
-        for (ci, &c) in comps.iter().enumerate() {
-            o[c] = u[p * comps.len() + ci];
+/// The channels `(point, component)` analysed: of `comps`, each component whose confidence
+/// (Schur complement of the point's information matrix `info`, [`crate::field::confidence`])
+/// is at least [`AXIS_INFORMATION`] of the point's stronger component.
+pub fn channels_of(info: &[[f64; 3]], comps: &[usize]) -> Vec<(usize, usize)> {
+    let mut out = Vec::with_capacity(info.len() * comps.len());
+    for (q, m) in info.iter().enumerate() {
+        let c = crate::field::confidence(*m);
+        let big = c[0].max(c[1]);
+        for &k in comps {
+            if big > 0.0 && c[k] >= AXIS_INFORMATION * big {
+                out.push((q, k));
+            }
         }
+    }
+    out
+}
+
+/// Shape per point from a first singular vector over the channels `map`: unit largest
+/// component magnitude, that component real and positive; components not analysed are 0.
+fn normalised_shape(
+    u: &[Complex<f64>],
+    np: usize,
+    map: &[(usize, usize)],
+) -> Vec<[Complex<f64>; 2]> {
+    let mut out = vec![[Complex::new(0.0, 0.0); 2]; np];
+    for (&(q, c), v) in map.iter().zip(u) {
+        out[q][c] = *v;
     }
     let big = out
         .iter()

@@ -18,11 +18,23 @@ pub fn hann(n: usize) -> Vec<f64> {
         .collect()
 }
 
-/// The default segment: `min(512, the largest power of two ≤ frames / 4)`.
+/// The shortest default segment where the clip holds it, frames: 32 lines, so that a peak can
+/// stand out of its Hann main lobe (±2 lines) and the band's median.
+pub const MIN_DEFAULT_SEGMENT: usize = 64;
+
+/// The default segment: `min(512, the largest power of two ≤ frames / 4)`, but at least
+/// [`MIN_DEFAULT_SEGMENT`] frames when the clip has that many (a short clip then gets one to
+/// three segments: fewer averages, but lines fine enough to find a mode; 75 frames give one
+/// segment of 64 instead of eight of 16, whose 7 lines in the band hold no peak).
 pub fn default_segment(frames: usize) -> usize {
     let q = (frames / 4).max(1);
     let p = 1usize << (usize::BITS - 1 - q.leading_zeros());
-    p.min(512)
+    let p = p.min(512);
+    if frames >= MIN_DEFAULT_SEGMENT {
+        p.max(MIN_DEFAULT_SEGMENT)
+    } else {
+        p
+    }
 }
 
 /// Number of half-overlapping segments of `n` in `frames` samples.

@@ -19,6 +19,24 @@ fn opt(v: Option<f64>) -> String {
     v.map(|v| format!("{v:.6}")).unwrap_or_default()
 }
 
+/// `points.csv`: `point,x_px,y_px,masked,amplitude,axes` (`axes`: the components analysed,
+/// `x`, `y`, `xy` or empty), whole or not at all.
+fn write_points(path: &Path, r: &ModesResult) -> Result<()> {
+    let mut axes = vec![String::new(); r.points.len()];
+    for &(q, c) in &r.channel_map {
+        axes[r.measured[q]].push(['x', 'y'][c]);
+    }
+    let mut s = String::from("point,x_px,y_px,masked,amplitude,axes\n");
+    for (k, (p, a)) in r.points.iter().zip(&axes).enumerate() {
+        let _ = writeln!(
+            s,
+            "{k},{},{},{},{:.6e},{a}",
+            p.x, p.y, p.masked as u8, p.amplitude
+        );
+    }
+    crate::util::write_atomic(path, s.as_bytes())
+}
+
 /// Everything but `summary.json`.
 pub fn write_all(
     dir: &Path,
@@ -28,7 +46,7 @@ pub fn write_all(
     input: &str,
     observer: &dyn Observer,
 ) -> Result<()> {
-    crate::field::write_points(&dir.join("points.csv"), &r.points)?;
+    write_points(&dir.join("points.csv"), r)?;
     let mut s =
         String::from("frequency_hz,average_density_px2_per_hz,s1_px2_per_hz,s2_px2_per_hz\n");
     for l in 0..r.frequencies_hz.len() {
@@ -109,30 +127,25 @@ fn write_uff(dir: &Path, r: &ModesResult, p: &ModesParams) -> Result<()> {
         }));
     }
     save(&dir.join("modes.uff"), &s)?;
-    let comps = p.axis.components();
     let df = r.resolution_hz;
     let mut s = String::new();
     let label = format!("{unit}^2/Hz");
-    for (q, &pi) in r.measured.iter().enumerate() {
-        for (ci, &c) in comps.iter().enumerate() {
-            let data: Vec<f64> = r.densities[q * comps.len() + ci]
-                .iter()
-                .map(|v| v * scale * scale)
-                .collect();
-            s.push_str(&uff::dataset_58(&Function {
-                func_type: 2,
-                node: pi + 1,
-                dir: c as u32 + 1,
-                x0: 0.0,
-                dx: df,
-                abscissa_type: 18,
-                abscissa: ("Frequency", "Hz"),
-                ordinate_type: 8,
-                ordinate: ("Displacement PSD", &label),
-                data: &data,
-                id1: &format!("phasemag Welch density, point {pi}, {}", ["x", "y"][c]),
-            }));
-        }
+    for (density, &(q, c)) in r.densities.iter().zip(&r.channel_map) {
+        let pi = r.measured[q];
+        let data: Vec<f64> = density.iter().map(|v| v * scale * scale).collect();
+        s.push_str(&uff::dataset_58(&Function {
+            func_type: 2,
+            node: pi + 1,
+            dir: c as u32 + 1,
+            x0: 0.0,
+            dx: df,
+            abscissa_type: 18,
+            abscissa: ("Frequency", "Hz"),
+            ordinate_type: 8,
+            ordinate: ("Displacement PSD", &label),
+            data: &data,
+            id1: &format!("phasemag Welch density, point {pi}, {}", ["x", "y"][c]),
+        }));
     }
     save(&dir.join("spectra.uff"), &s)?;
     // Time responses from displacements.npy, a batch of points at a time.
@@ -198,6 +211,7 @@ pub fn write_summary(dir: &Path, r: &ModesResult) -> Result<()> {
     let mut v = serde_json::to_value(r).map_err(|e| Error::param("summary", e.to_string()))?;
     if let Some(o) = v.as_object_mut() {
         for k in [
+            "channel_map",
             "frequencies_hz",
             "average_density",
             "s1",

@@ -46,7 +46,10 @@ fn welch_density_integrates_to_the_variance_of_a_sine() {
     assert_eq!(pk.len(), 1, "{pk:?}");
     assert!((pk[0].frequency_hz - f).abs() < 0.2 * df, "{:?}", pk[0]);
     assert_eq!(spectrum::default_segment(2000), 256);
-    assert_eq!(spectrum::default_segment(75), 16);
+    assert_eq!(spectrum::default_segment(75), 64);
+    assert_eq!(spectrum::default_segment(300), 64);
+    assert_eq!(spectrum::default_segment(600), 128);
+    assert_eq!(spectrum::default_segment(40), 8);
     assert_eq!(spectrum::default_segment(100_000), 512);
 }
 
@@ -323,35 +326,42 @@ fn real_beam_dominant_mode_matches_the_tracker() {
         .success();
     let t = phasemag::util::Table::read(&track).unwrap();
     let peak = dft_peak(&t.column("dy_px").unwrap(), 150.0, 5.0, 70.0);
-    // 75 frames: the default segment is 16 frames (9.4 Hz lines), too coarse for a mode to
-    // stand out; one segment of 64 frames (2.34 Hz lines) resolves it.
+    // Default flags. 75 frames: T/4 would give segments of 16 frames (9.4 Hz lines, 7 in the
+    // band), the default raises it to one segment of 64 (2.34 Hz lines). Along the beam's
+    // edges the image fixes only y: x is left out there.
     let out = dir.path().join("modes");
     let o = pm()
         .arg("modes")
         .arg(&cih)
-        .args([
-            "--roi",
-            "300,4,200,24",
-            "--axis",
-            "y",
-            "--segment",
-            "64",
-            "--json",
-            "-o",
-        ])
+        .args(["--json", "-o"])
         .arg(&out)
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["segment"].as_u64(), Some(64));
+    assert_eq!(v["modes"].as_array().unwrap().len(), 1, "{}", v["modes"]);
     let f = v["modes"][0]["frequency_hz"].as_f64().unwrap();
     eprintln!("beam: modes {f:.3} Hz, phase tracker's spectral peak {peak:.3} Hz");
     assert!((f - peak).abs() <= 1.0, "{f} vs {peak}");
     assert!(out.join("mode_1.png").is_file());
-    let shapes = std::fs::read_to_string(out.join("shapes.csv")).unwrap();
+    // The beam fills the 640×40 frame: every column of points moves vertically in the mode.
+    let shapes = phasemag::util::Table::read(&out.join("shapes.csv")).unwrap();
+    let (xs, re, im) = (
+        shapes.column("x_px").unwrap(),
+        shapes.column("dy_re").unwrap(),
+        shapes.column("dy_im").unwrap(),
+    );
+    let mut by_column = std::collections::BTreeMap::<i64, f64>::new();
+    for ((x, a), b) in xs.iter().zip(&re).zip(&im) {
+        let m = by_column.entry(*x as i64).or_default();
+        *m = m.max(a.hypot(*b));
+    }
+    assert!(by_column.len() >= 70, "{} columns", by_column.len());
+    let weakest = by_column.values().copied().fold(f64::INFINITY, f64::min);
     assert!(
-        shapes.lines().count() > 20,
-        "the shape is drawn along the beam"
+        weakest > 0.5,
+        "the shape is drawn along the beam: {by_column:?}"
     );
 }
 
