@@ -67,9 +67,14 @@ def test_spectra_are_welch_densities(modes_dir):
     w = 0.5 - 0.5 * np.cos(2 * np.pi * np.arange(n) / n)
     starts = range(0, disp.shape[0] - n + 1, n // 2)
     sp = sets(modes_dir / "spectra.uff", 58)
-    assert len(sp) == 2 * disp.shape[1]
+    # One density per analysed component: `axes` in points.csv (x is left out where the
+    # image fixes only y).
+    pts = [p for p in rows(modes_dir / "points.csv") if p["masked"] == "0"]
+    channels = [(q, "xy".index(a)) for q, p in enumerate(pts) for a in p["axes"]]
+    assert len(sp) == len(channels) and 0 < len(channels) <= 2 * disp.shape[1]
     for k in (0, len(sp) // 2, len(sp) - 1):
-        q, c = divmod(k, 2)
+        q, c = channels[k]
+        assert sp[k]["rsp_node"] == int(pts[q]["point"]) + 1 and sp[k]["rsp_dir"] == c + 1
         x = disp[:, q, c]
         acc = np.zeros(n // 2 + 1)
         for s0 in starts:
