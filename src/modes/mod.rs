@@ -19,8 +19,8 @@
 //! the per-channel densities (`channels × (segment/2 + 1) × 8`) and, after the pass, one line
 //! of segment spectra at a time (`segments × channels × 16`) and the first singular vectors of
 //! the band (`lines × channels × 16`). Histories are written to `displacements.npy` as they
-//! are measured and read back in blocks for the UFF export (at most [`TRANSPOSE_BUDGET`] bytes
-//! at a time); segment spectra go to a scratch file in the staging folder (`segments × lines
+//! are measured and read back once, in blocks, for the UFF export (at most
+//! [`TRANSPOSE_BUDGET`] bytes at a time, [`write::write_time_responses`]); segment spectra go to a scratch file in the staging folder (`segments × lines
 //! × channels × 8` bytes on disk, deleted at the end). Nothing grows with the clip length but
 //! the files.
 
@@ -46,7 +46,7 @@ use crate::track::Roi;
 use crate::video::FrameSource;
 
 /// Bytes of histories held at once when `displacements.uff` is written.
-pub const TRANSPOSE_BUDGET: usize = 256 << 20;
+pub const TRANSPOSE_BUDGET: usize = 8 << 20;
 /// A peak must stand this many times above the median of the band (10 dB).
 pub const PEAK_FACTOR: f64 = 10.0;
 /// Two peaks of the first singular value whose vectors agree this well (MAC) are one mode.

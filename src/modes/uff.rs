@@ -76,7 +76,7 @@ pub struct Function<'a> {
     pub id1: &'a str,
 }
 
-fn header_58(f: &Function, binary: Option<usize>, ord_type: u32) -> String {
+fn header_58(f: &Function, n: usize, binary: Option<usize>, ord_type: u32) -> String {
     let mut s = format!("{:6}\n", -1);
     match binary {
         Some(bytes) => {
@@ -103,7 +103,7 @@ fn header_58(f: &Function, binary: Option<usize>, ord_type: u32) -> String {
         s,
         "{:10}{:10}{:10}{}{}{}",
         ord_type,
-        f.data.len(),
+        n,
         1,
         e(f.x0, 5, 13),
         e(f.dx, 5, 13),
@@ -137,7 +137,7 @@ fn header_58(f: &Function, binary: Option<usize>, ord_type: u32) -> String {
 
 /// Dataset 58 in ASCII (real double precision, even abscissa, `4E20.12`).
 pub fn dataset_58(f: &Function) -> String {
-    let mut s = header_58(f, None, 4);
+    let mut s = header_58(f, f.data.len(), None, 4);
     for chunk in f.data.chunks(4) {
         for v in chunk {
             s.push_str(&e(*v, 11, 20));
@@ -151,15 +151,23 @@ pub fn dataset_58(f: &Function) -> String {
 /// Dataset 58b: the header in ASCII, the ordinates as little-endian `f32` (real single
 /// precision), for long time records.
 pub fn dataset_58b(out: &mut impl std::io::Write, f: &Function) -> std::io::Result<()> {
-    let bytes = f.data.len() * 4;
-    out.write_all(header_58(f, Some(bytes), 2).as_bytes())?;
-    let mut buf = Vec::with_capacity(bytes);
+    out.write_all(header_58b(f, f.data.len()).as_bytes())?;
+    let mut buf = Vec::with_capacity(f.data.len() * 4);
     for v in f.data {
         buf.extend_from_slice(&(*v as f32).to_le_bytes());
     }
     out.write_all(&buf)?;
-    out.write_all(b"    -1\n")
+    out.write_all(END_58B)
 }
+
+/// The ASCII header of a dataset 58b record of `n` ordinates (`f.data` is not read): what
+/// precedes the `4 n` bytes of data, so that records can be laid out before their data exist.
+pub fn header_58b(f: &Function, n: usize) -> String {
+    header_58(f, n, Some(n * 4), 2)
+}
+
+/// What follows a dataset 58b record's data.
+pub const END_58B: &[u8] = b"    -1\n";
 
 /// A mode for dataset 55.
 #[derive(Clone, Debug)]

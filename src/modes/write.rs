@@ -1,7 +1,6 @@
 //! The files `phasemag modes` writes (see [`super`]).
 
 use std::fmt::Write as _;
-use std::io::{BufWriter, Write};
 use std::os::unix::fs::FileExt;
 use std::path::Path;
 
@@ -148,61 +147,110 @@ fn write_uff(dir: &Path, r: &ModesResult, p: &ModesParams) -> Result<()> {
         }));
     }
     save(&dir.join("spectra.uff"), &s)?;
-    // Time responses from displacements.npy, a batch of points at a time.
-    let npy_path = dir.join("displacements.npy");
-    let npy = std::fs::File::open(&npy_path).map_err(|e| Error::io(&npy_path, e))?;
-    let header = uff::npy_header(&[r.frames, r.measured.len(), 2]).len() as u64;
-    let np = r.measured.len();
-    let batch = (TRANSPOSE_BUDGET / (r.frames * 2 * 8).max(1)).clamp(1, np.max(1));
-    let out_path = dir.join("displacements.uff");
-    let f = std::fs::File::create(&out_path).map_err(|e| Error::io(&out_path, e))?;
-    let mut out = BufWriter::new(f);
-    let row = np * 2 * 4;
-    let block_frames = (TRANSPOSE_BUDGET / 4 / row.max(1)).clamp(1, r.frames);
-    let mut buf = vec![0u8; block_frames * row];
-    for first in (0..np).step_by(batch) {
-        let last = (first + batch).min(np);
-        let mut hist = vec![vec![0.0f64; r.frames]; (last - first) * 2];
-        let mut t = 0;
-        while t < r.frames {
-            let n = block_frames.min(r.frames - t);
-            npy.read_exact_at(&mut buf[..n * row], header + (t * row) as u64)
-                .map_err(|e| Error::io(&npy_path, e))?;
-            for k in 0..n {
-                for q in first..last {
-                    for c in 0..2 {
-                        let o = k * row + (q * 2 + c) * 4;
-                        let v = f32::from_le_bytes(buf[o..o + 4].try_into().expect("4"));
-                        hist[(q - first) * 2 + c][t + k] = v as f64 * scale;
-                    }
-                }
-            }
-            t += n;
-        }
-        for q in first..last {
-            let pi = r.measured[q];
-            for c in 0..2 {
-                uff::dataset_58b(
-                    &mut out,
-                    &Function {
-                        func_type: 1,
-                        node: pi + 1,
-                        dir: c as u32 + 1,
-                        x0: 0.0,
-                        dx: 1.0 / r.fps,
-                        abscissa_type: 17,
-                        abscissa: ("Time", "s"),
-                        ordinate_type: 8,
-                        ordinate: ("Displacement", unit),
-                        data: &hist[(q - first) * 2 + c],
-                        id1: &format!("phasemag displacement, point {pi}, {}", ["x", "y"][c]),
-                    },
-                )
-                .map_err(|e| Error::io(&out_path, e))?;
-            }
+    let records = TimeResponses {
+        frames: r.frames,
+        measured: &r.measured,
+        fps: r.fps,
+        unit,
+        scale,
+    };
+    write_time_responses(
+        &dir.join("displacements.npy"),
+        &dir.join("displacements.uff"),
+        &records,
+        TRANSPOSE_BUDGET,
+    )
+}
+
+/// What `displacements.uff` holds: `frames` samples at `fps` frames/s of every point of
+/// `measured` (point indices) in x and y, the `.npy`'s px × `scale` in `unit`.
+#[derive(Clone, Copy, Debug)]
+pub struct TimeResponses<'a> {
+    /// Frames (samples per record).
+    pub frames: usize,
+    /// Point index per measured point (the `.npy`'s second axis).
+    pub measured: &'a [usize],
+    /// Sampling rate, frames/s.
+    pub fps: f64,
+    /// Ordinate unit (`px` or `mm`).
+    pub unit: &'a str,
+    /// Ordinate per px.
+    pub scale: f64,
+}
+
+/// `displacements.uff` from `displacements.npy` (`frames × measured × 2` f32): one dataset 58b
+/// record per point and direction (see [`TimeResponses`]). The records are laid out first (a
+/// header depends on the record's length, not its data), then the histories are read once, a
+/// block of frames of at most `budget / 2` bytes at a time, and each record's part of the block
+/// is written at its place: memory does not grow with the clip.
+pub fn write_time_responses(
+    npy_path: &Path,
+    out_path: &Path,
+    r: &TimeResponses,
+    budget: usize,
+) -> Result<()> {
+    let TimeResponses {
+        frames,
+        measured,
+        fps,
+        unit,
+        scale,
+    } = *r;
+    let npy = std::fs::File::open(npy_path).map_err(|e| Error::io(npy_path, e))?;
+    let np = measured.len();
+    let header = uff::npy_header(&[frames, np, 2]).len() as u64;
+    let f = std::fs::File::create(out_path).map_err(|e| Error::io(out_path, e))?;
+    let io = |e| Error::io(out_path, e);
+    // Layout: per record its data offset; headers and ends written now.
+    let mut data_at = Vec::with_capacity(np * 2);
+    let mut at = 0u64;
+    for &pi in measured {
+        for c in 0..2 {
+            let id1 = format!("phasemag displacement, point {pi}, {}", ["x", "y"][c]);
+            let h = uff::header_58b(
+                &Function {
+                    func_type: 1,
+                    node: pi + 1,
+                    dir: c as u32 + 1,
+                    x0: 0.0,
+                    dx: 1.0 / fps,
+                    abscissa_type: 17,
+                    abscissa: ("Time", "s"),
+                    ordinate_type: 8,
+                    ordinate: ("Displacement", unit),
+                    data: &[],
+                    id1: &id1,
+                },
+                frames,
+            );
+            f.write_all_at(h.as_bytes(), at).map_err(io)?;
+            at += h.len() as u64;
+            data_at.push(at);
+            at += frames as u64 * 4;
+            f.write_all_at(uff::END_58B, at).map_err(io)?;
+            at += uff::END_58B.len() as u64;
         }
     }
-    out.flush().map_err(|e| Error::io(&out_path, e))?;
+    let row = np * 2 * 4;
+    let block_frames = (budget / 2 / row.max(1)).clamp(1, frames.max(1));
+    let mut buf = vec![0u8; block_frames * row];
+    let mut part = vec![0u8; block_frames * 4];
+    let mut t = 0;
+    while t < frames {
+        let n = block_frames.min(frames - t);
+        npy.read_exact_at(&mut buf[..n * row], header + (t * row) as u64)
+            .map_err(|e| Error::io(npy_path, e))?;
+        for (ch, &off) in data_at.iter().enumerate() {
+            for k in 0..n {
+                let o = k * row + ch * 4;
+                let v = f32::from_le_bytes(buf[o..o + 4].try_into().expect("4"));
+                part[k * 4..k * 4 + 4].copy_from_slice(&((v as f64 * scale) as f32).to_le_bytes());
+            }
+            f.write_all_at(&part[..n * 4], off + t as u64 * 4)
+                .map_err(io)?;
+        }
+        t += n;
+    }
     Ok(())
 }
 

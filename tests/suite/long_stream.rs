@@ -3,7 +3,8 @@
 //! and at the end differ by less than 16 MiB, the device buffers held (measured by the `Gpu`'s
 //! ledger) are the same at the checkpoint and at the last frame, and the device-memory plan does
 //! not depend on the clip length. The suite runs 1,000 frames (checkpoint at 250);
-//! `make test-long` runs the 5,000 (checkpoint at 1,000).
+//! `make test-long` runs the 5,000 (checkpoint at 1,000), and the modes peak-memory
+//! check at the end of the file.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -112,4 +113,55 @@ fn thousand_frames_stream_in_flat_memory() {
 #[ignore = "5,000 frames take 2-7 minutes on lavapipe: make test-long"]
 fn five_thousand_frames_stream_in_flat_memory() {
     stream(5000, 1000);
+}
+
+/// Peak RSS of this process since the last reset, KiB (`VmHWM`).
+fn peak_rss_kib() -> u64 {
+    let s = std::fs::read_to_string("/proc/self/status").expect("/proc/self/status");
+    s.lines()
+        .find(|l| l.starts_with("VmHWM:"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|v| v.parse().ok())
+        .expect("VmHWM in /proc/self/status")
+}
+
+/// `phasemag modes` on the cantilever synthetic (256×96, 384 points, both axes): peak RSS of
+/// 4,000 frames within 1.15× of 1,000 frames' (the bound). Each run starts from a reset
+/// peak (`/proc/self/clear_refs`); the longer runs first, so the shorter one does not pay for
+/// first allocations. 4,000 frames take ≈ 2.5 minutes on lavapipe: `make test-long`.
+#[test]
+#[ignore = "4,000 frames of modes take ≈ 2.5 minutes on lavapipe: make test-long"]
+fn modes_memory_is_flat_in_the_clip_length() {
+    use phasemag::modes::{run_modes, ModesParams};
+    use phasemag::video::cantilever::{Cantilever, CantileverParams};
+    let Some(g) = gpu() else { return };
+    let mut peaks = Vec::new();
+    for frames in [4000, 1000] {
+        let mut src = Cantilever::new(CantileverParams {
+            frames,
+            ..Default::default()
+        })
+        .unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write("/proc/self/clear_refs", "5").expect("reset the peak RSS");
+        let before = peak_rss_kib();
+        let r = run_modes(
+            g,
+            &mut src,
+            "cantilever",
+            &dir.path().join("modes"),
+            &ModesParams::default(),
+            &phasemag::observe::Quiet,
+        )
+        .unwrap();
+        let peak = peak_rss_kib();
+        eprintln!(
+            "modes, {frames} frames (segment {}): peak RSS {peak} KiB ({before} KiB at the start)",
+            r.segment
+        );
+        peaks.push(peak);
+    }
+    let ratio = peaks[0] as f64 / peaks[1] as f64;
+    eprintln!("4,000 against 1,000 frames: {ratio:.3}×");
+    assert!(ratio <= 1.15, "peak RSS {ratio:.3}× for 4× the frames");
 }

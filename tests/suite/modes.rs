@@ -416,3 +416,58 @@ fn modes_bad_input_is_one_clear_line() {
         "{e}"
     );
 }
+
+#[test]
+fn streamed_time_responses_equal_one_record_at_a_time() {
+    // 37 frames × 5 points; a budget of a few frames, so the histories arrive in many blocks.
+    let (frames, measured) = (37usize, [0usize, 3, 4, 9, 11]);
+    let np = measured.len();
+    let dir = tempfile::tempdir().unwrap();
+    let npy = dir.path().join("d.npy");
+    let mut bytes = uff::npy_header(&[frames, np, 2]);
+    let value = |t: usize, q: usize, c: usize| ((t * 7 + q * 3 + c) as f32 * 0.37).sin() * 1.5;
+    for t in 0..frames {
+        for q in 0..np {
+            for c in 0..2 {
+                bytes.extend_from_slice(&value(t, q, c).to_le_bytes());
+            }
+        }
+    }
+    std::fs::write(&npy, &bytes).unwrap();
+    let (fps, scale) = (250.0, 0.25);
+    let mut want = Vec::new();
+    for (q, &pi) in measured.iter().enumerate() {
+        for c in 0..2 {
+            let data: Vec<f64> = (0..frames).map(|t| value(t, q, c) as f64 * scale).collect();
+            uff::dataset_58b(
+                &mut want,
+                &uff::Function {
+                    func_type: 1,
+                    node: pi + 1,
+                    dir: c as u32 + 1,
+                    x0: 0.0,
+                    dx: 1.0 / fps,
+                    abscissa_type: 17,
+                    abscissa: ("Time", "s"),
+                    ordinate_type: 8,
+                    ordinate: ("Displacement", "mm"),
+                    data: &data,
+                    id1: &format!("phasemag displacement, point {pi}, {}", ["x", "y"][c]),
+                },
+            )
+            .unwrap();
+        }
+    }
+    for budget in [1, 3 * np * 8 * 2, 1 << 20] {
+        let out = dir.path().join(format!("d{budget}.uff"));
+        let records = modes::write::TimeResponses {
+            frames,
+            measured: &measured,
+            fps,
+            unit: "mm",
+            scale,
+        };
+        modes::write::write_time_responses(&npy, &out, &records, budget).unwrap();
+        assert!(std::fs::read(&out).unwrap() == want, "budget {budget}");
+    }
+}
