@@ -127,8 +127,8 @@ fn peak_rss_kib() -> u64 {
 
 /// `phasemag modes` on the cantilever synthetic (256×96, 384 points, both axes): peak RSS of
 /// 4,000 frames within 1.15× of 1,000 frames' (the bound). Each run starts from a reset
-/// peak (`/proc/self/clear_refs`); the longer runs first, so the shorter one does not pay for
-/// first allocations. 4,000 frames take ≈ 2.5 minutes on lavapipe: `make test-long`.
+/// peak (`/proc/self/clear_refs`); the shorter runs first, from a fresh process, and the longer
+/// one after it also carries what the allocator kept, so the ratio errs high. 4,000 frames take ≈ 2.5 minutes on lavapipe: `make test-long`.
 #[test]
 #[ignore = "4,000 frames of modes take ≈ 2.5 minutes on lavapipe: make test-long"]
 fn modes_memory_is_flat_in_the_clip_length() {
@@ -136,7 +136,7 @@ fn modes_memory_is_flat_in_the_clip_length() {
     use phasemag::video::cantilever::{Cantilever, CantileverParams};
     let Some(g) = gpu() else { return };
     let mut peaks = Vec::new();
-    for frames in [4000, 1000] {
+    for frames in [1000, 4000] {
         let mut src = Cantilever::new(CantileverParams {
             frames,
             ..Default::default()
@@ -161,7 +161,7 @@ fn modes_memory_is_flat_in_the_clip_length() {
         );
         peaks.push(peak);
     }
-    let ratio = peaks[0] as f64 / peaks[1] as f64;
+    let ratio = peaks[1] as f64 / peaks[0] as f64;
     eprintln!("4,000 against 1,000 frames: {ratio:.3}×");
     assert!(ratio <= 1.15, "peak RSS {ratio:.3}× for 4× the frames");
 }
