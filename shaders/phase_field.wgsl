@@ -6,7 +6,11 @@
 // (point, band image), point-major: out[6 (p * count + b) ..] =
 // (sum w gx^2, sum w gx gy, sum w gy^2, sum w gx r, sum w gy r, sum w); the last is the
 // point's structure (local amplitude^2), which masks points without any.
-// Host-supplied constants: WG (host struct: field::FieldParams).
+// WARPED (Lagrangian): the current band is read at the window pixel moved by the point's
+// estimate rounded to whole band pixels, n, and only the remainder d - n enters the residual,
+// r = wrap(arg(c(x + n) conj(c_r(x))) + g . (d - n)): the first-order phase model then spans
+// at most half a band pixel instead of the whole displacement (no interpolation of the band).
+// Host-supplied constants: WG, WARPED (host struct: field::FieldParams).
 
 struct FieldParams {
     hb: u32,
@@ -46,21 +50,38 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let i1 = u32(clamp(ceil(cy + fp.ry), f32(i0 + 1u), f32(fp.hb)));
     let j0 = u32(clamp(floor(cx - fp.rx), 0.0, f32(fp.wb - 1u)));
     let j1 = u32(clamp(ceil(cx + fp.rx), f32(j0 + 1u), f32(fp.wb)));
+    // Whole band pixels of the estimate (0 unless WARPED), as non-negative offsets mod the size.
+    var ni = 0i;
+    var nj = 0i;
+    if (WARPED) {
+        ni = i32(round(pt.w * fp.sy));
+        nj = i32(round(pt.z * fp.sx));
+    }
+    let oi = u32(((ni % i32(fp.hb)) + i32(fp.hb)) % i32(fp.hb));
+    let oj = u32(((nj % i32(fp.wb)) + i32(fp.wb)) % i32(fp.wb));
+    let rest = vec2<f32>(pt.z - f32(nj) / fp.sx, pt.w - f32(ni) / fp.sy);
     var acc = array<f32, 6>(0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     for (var i = i0; i < i1; i++) {
         for (var j = j0; j < j1; j++) {
-            let jp = base + i * fp.wb + (j + 1u) % fp.wb;
-            let jm = base + i * fp.wb + (j + fp.wb - 1u) % fp.wb;
-            let ip = base + ((i + 1u) % fp.hb) * fp.wb + j;
-            let im = base + ((i + fp.hb - 1u) % fp.hb) * fp.wb + j;
+            let rjp = base + i * fp.wb + (j + 1u) % fp.wb;
+            let rjm = base + i * fp.wb + (j + fp.wb - 1u) % fp.wb;
+            let rip = base + ((i + 1u) % fp.hb) * fp.wb + j;
+            let rim = base + ((i + fp.hb - 1u) % fp.hb) * fp.wb + j;
+            // The current band's pixel (moved by n) and its neighbours.
+            let ci = (i + oi) % fp.hb;
+            let cj = (j + oj) % fp.wb;
+            let jp = base + ci * fp.wb + (cj + 1u) % fp.wb;
+            let jm = base + ci * fp.wb + (cj + fp.wb - 1u) % fp.wb;
+            let ip = base + ((ci + 1u) % fp.hb) * fp.wb + cj;
+            let im = base + ((ci + fp.hb - 1u) % fp.hb) * fp.wb + cj;
             let cr = refc[base + i * fp.wb + j];
-            let c = coef[base + i * fp.wb + j];
-            let gx = 0.25 * fp.sx * (carg(cmul(refc[jp], cconj(cr))) + carg(cmul(cr, cconj(refc[jm])))
+            let c = coef[base + ci * fp.wb + cj];
+            let gx = 0.25 * fp.sx * (carg(cmul(refc[rjp], cconj(cr))) + carg(cmul(cr, cconj(refc[rjm])))
                 + carg(cmul(coef[jp], cconj(c))) + carg(cmul(c, cconj(coef[jm]))));
-            let gy = 0.25 * fp.sy * (carg(cmul(refc[ip], cconj(cr))) + carg(cmul(cr, cconj(refc[im])))
+            let gy = 0.25 * fp.sy * (carg(cmul(refc[rip], cconj(cr))) + carg(cmul(cr, cconj(refc[rim])))
                 + carg(cmul(coef[ip], cconj(c))) + carg(cmul(c, cconj(coef[im]))));
             let w = sqrt(cabs2(cr) * cabs2(c));
-            let r = wrap(carg(cmul(c, cconj(cr))) + gx * pt.z + gy * pt.w);
+            let r = wrap(carg(cmul(c, cconj(cr))) + gx * rest.x + gy * rest.y);
             acc[0] += w * gx * gx;
             acc[1] += w * gx * gy;
             acc[2] += w * gy * gy;

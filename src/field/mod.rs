@@ -65,12 +65,17 @@ pub const AMPLITUDE_FLOOR: f64 = 2e-3;
 /// ... or below this fraction of the largest point's.
 pub const AMPLITUDE_FRACTION: f64 = 0.1;
 
-/// The field kernel (`shaders/phase_field.wgsl`).
-pub fn kernel_source() -> KernelSource {
+/// The field kernel (`shaders/phase_field.wgsl`); `warped` reads the current band at the
+/// window moved by the estimate's whole band pixels ([`FieldOptions::warped`]).
+pub fn kernel_source(warped: bool) -> KernelSource {
     KernelSource {
-        label: "phase field".into(),
+        label: if warped {
+            "phase field (warped)".into()
+        } else {
+            "phase field".into()
+        },
         body: shaders::compose(
-            &[Const::U32("WG", WG)],
+            &[Const::U32("WG", WG), Const::Bool("WARPED", warped)],
             &[shaders::COMPLEX, shaders::PHASE_FIELD],
         ),
         bindings: vec![
@@ -92,6 +97,12 @@ pub struct FieldOptions {
     pub level: Option<usize>,
     /// Pyramid (octave, 4 orientations).
     pub pyramid: PyramidSpec,
+    /// Read the current band at each window moved by the estimate's whole band pixels, so the
+    /// first-order phase model covers at most half a band pixel (false: at the window itself).
+    /// Lagrangian magnification sets it: magnified motion is tens of pixels and the field's
+    /// bias at a few pixels of motion shows. `modes` keeps it off: its motions are small, and
+    /// on noise the moved windows follow their own error.
+    pub warped: bool,
 }
 
 impl Default for FieldOptions {
@@ -100,6 +111,7 @@ impl Default for FieldOptions {
             radius: 8.0,
             level: None,
             pyramid: PyramidSpec::new(Pyramid::Octave),
+            warped: false,
         }
     }
 }
@@ -258,7 +270,7 @@ impl<'g> PhaseField<'g> {
             }
         }
         let meter = PhaseMeter::new(gpu, fft, h, w, &opts.pyramid)?;
-        let kernel = gpu.kernel_from(&kernel_source())?;
+        let kernel = gpu.kernel_from(&kernel_source(opts.warped))?;
         meter.build(gpu, reference);
         let n = points.len();
         let pts = gpu.buffer("field points", (n * 16) as u64)?;

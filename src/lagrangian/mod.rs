@@ -413,6 +413,7 @@ impl<'g> LagrangianMagnifier<'g> {
             radius: spec.radius_px,
             level: None,
             pyramid: PyramidSpec::new(Pyramid::Octave),
+            warped: true,
         };
         let luma_ref = grey(reference);
         let mut field = PhaseField::new(gpu, fft, &luma_ref, &plan.grid.points(), &opts)?;
