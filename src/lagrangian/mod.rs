@@ -10,9 +10,14 @@
 //!    to fine) at the nodes of a grid over the whole frame ([`FieldSpec::step_px`], 8 px by
 //!    default; each node's window ±[`FieldSpec::radius_px`], 16 px by default), expressed in
 //!    the **reference frame's pixels**: `u(x)` is where the content at reference position `x`
-//!    has moved in frame `t`. Each component's confidence is its information from the phase
-//!    (the Schur complement of the normal equations, [`confidence`]): local amplitude squared
-//!    times the squared local spatial frequency, the inverse variance of that component.
+//!    has moved in frame `t`. The windows are warped ([`crate::field::FieldOptions::warped`]):
+//!    the current band is read at each window moved by the estimate's whole band pixels, so the
+//!    first-order phase model spans at most half a band pixel, not the whole displacement (on
+//!    the textured Table 1 square, 2.9 px of motion at level 1, unwarped windows measured 5 %
+//!    short within 40 px of its edges). Each component's confidence is its information from the
+//!    phase (the Schur complement of the normal equations, [`crate::field::confidence`]): local
+//!    amplitude squared times the squared local spatial frequency, the inverse variance of that
+//!    component.
 //! 2. **Fill.** Nodes without structure are filled by confidence-weighted multi-scale
 //!    normalised convolution ([`fill`]): push-pull rather than one Gaussian kernel because flat
 //!    interiors can be far wider than any kernel that would not blur the measured field. The
