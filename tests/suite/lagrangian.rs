@@ -484,3 +484,27 @@ fn lagrangian_butterworth_shard_matches_the_whole_run() {
         assert!(diff < 2e-3, "frame {t}: mean |shard − whole| {diff}");
     }
 }
+
+/// The field against the truth on the full-size textured Table 1 clip (1000×500, 220 px square
+/// on a textured background, 5.8 px at 5 Hz, 125 frames), where the motion spans band pixels at
+/// the measurement level and the warped windows matter; at the top-half-confidence nodes whose
+/// window and one wavelength see one motion, as in the small test. Measured 0.040 px: the
+/// issue's 0.02 is not met here. The error sits at the motion boundary: background nodes 8-40 px
+/// outside the square follow 0.2-1.9 px RMS of its motion (the window and the band's filters
+/// reach about three wavelengths, 48 px at level 2), inside 24-88 px from its edge 0.012-0.024
+/// px. The bound guards against regressions. ≈ 2 minutes on lavapipe: `make test-long`.
+#[test]
+#[ignore = "the full-size clip takes ≈ 2 minutes on lavapipe: make test-long"]
+fn lagrangian_field_on_the_full_size_textured_clip() {
+    if gpu().is_none() {
+        return;
+    }
+    let sp = SynthParams {
+        texture: true,
+        background_texture: true,
+        ..SynthParams::default()
+    };
+    let m = run_lagrangian(&sp, &[0.0], Temporal::Ideal);
+    eprintln!("full-size textured: field RMS {:.4} px", m.field_rms);
+    assert!(m.field_rms < 0.05, "field RMS error {} px", m.field_rms);
+}
