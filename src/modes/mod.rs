@@ -20,8 +20,9 @@
 //! of segment spectra at a time (`segments × channels × 16`) and the first singular vectors of
 //! the band (`lines × channels × 16`). Histories are written to `displacements.npy` as they
 //! are measured and read back once, in blocks, for the UFF export (at most
-//! [`TRANSPOSE_BUDGET`] bytes at a time, [`write::write_time_responses`]); segment spectra go to a scratch file in the staging folder (`segments × lines
-//! × channels × 8` bytes on disk, deleted at the end). Nothing grows with the clip length but
+//! [`TRANSPOSE_BUDGET`] bytes at a time, [`write::write_time_responses`]); segment spectra go
+//! to a scratch file in the staging folder (`segments × lines × channels × 8` bytes on disk,
+//! deleted at the end). Nothing grows with the clip length but
 //! the files.
 
 pub mod fdd;
@@ -404,7 +405,7 @@ pub fn run_modes(
     if channel_map.is_empty() {
         return Err(Error::param(
             "roi",
-            "no point fixes the chosen --axis (the image there has structure only along it): choose another --axis or a ROI across edges",
+            "no point fixes the chosen --axis (the image's edges there run only along it): choose another --axis or a ROI across edges",
         ));
     }
     let dropped = np * p.axis.components().len() - channel_map.len();
