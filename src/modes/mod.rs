@@ -22,8 +22,7 @@
 //! are measured and read back once, in blocks, for the UFF export (at most
 //! [`TRANSPOSE_BUDGET`] bytes at a time, [`write::write_time_responses`]); segment spectra go
 //! to a scratch file in the staging folder (`segments × lines × channels × 8` bytes on disk,
-//! deleted at the end). Nothing grows with the clip length but
-//! the files.
+//! deleted at the end). Nothing grows with the clip length but the files.
 
 pub mod fdd;
 pub mod report;

@@ -23,8 +23,8 @@ pub fn hann(n: usize) -> Vec<f64> {
 pub const MIN_DEFAULT_SEGMENT: usize = 64;
 
 /// The default segment: `min(512, the largest power of two ≤ frames / 4)`, but at least
-/// [`MIN_DEFAULT_SEGMENT`] frames when the clip has that many (a short clip then gets one to
-/// three segments: fewer averages, but lines fine enough to find a mode; 75 frames give one
+/// [`MIN_DEFAULT_SEGMENT`] frames when the clip has that many (a clip of 64-255 frames then gets
+/// one to six segments: fewer averages, but lines fine enough to find a mode; 75 frames give one
 /// segment of 64 instead of eight of 16, whose 7 lines in the band hold no peak).
 pub fn default_segment(frames: usize) -> usize {
     let q = (frames / 4).max(1);

@@ -115,20 +115,16 @@ fn five_thousand_frames_stream_in_flat_memory() {
     stream(5000, 1000);
 }
 
-/// Peak RSS of this process since the last reset, KiB (`VmHWM`).
+/// Peak RSS of this process since the last reset, KiB.
 fn peak_rss_kib() -> u64 {
-    let s = std::fs::read_to_string("/proc/self/status").expect("/proc/self/status");
-    s.lines()
-        .find(|l| l.starts_with("VmHWM:"))
-        .and_then(|l| l.split_whitespace().nth(1))
-        .and_then(|v| v.parse().ok())
-        .expect("VmHWM in /proc/self/status")
+    crate::video_common::peak_rss_kb().expect("VmHWM in /proc/self/status")
 }
 
 /// `phasemag modes` on the cantilever synthetic (256×96, 384 points, both axes): peak RSS of
 /// 4,000 frames within 1.15× of 1,000 frames' (the bound). Each run starts from a reset
 /// peak (`/proc/self/clear_refs`); the shorter runs first, from a fresh process, and the longer
-/// one after it also carries what the allocator kept, so the ratio errs high. 4,000 frames take ≈ 2.5 minutes on lavapipe: `make test-long`.
+/// one after it also carries what the allocator kept, so the ratio errs high. 4,000 frames take
+/// ≈ 2.5 minutes on lavapipe: `make test-long`.
 #[test]
 #[ignore = "4,000 frames of modes take ≈ 2.5 minutes on lavapipe: make test-long"]
 fn modes_memory_is_flat_in_the_clip_length() {

@@ -20,9 +20,20 @@ pub fn data_file(name: &str) -> PathBuf {
 
 /// Resident set size of this process in kB (`VmRSS` in /proc/self/status).
 pub fn rss_kb() -> Option<u64> {
+    status_kb("VmRSS:")
+}
+
+/// Peak resident set size of this process since the last reset in kB (`VmHWM`; reset by
+/// writing `5` to /proc/self/clear_refs).
+pub fn peak_rss_kb() -> Option<u64> {
+    status_kb("VmHWM:")
+}
+
+/// A kB field of /proc/self/status.
+fn status_kb(key: &str) -> Option<u64> {
     let s = std::fs::read_to_string("/proc/self/status").ok()?;
     s.lines()
-        .find(|l| l.starts_with("VmRSS:"))?
+        .find(|l| l.starts_with(key))?
         .split_whitespace()
         .nth(1)?
         .parse()
