@@ -271,7 +271,8 @@ def modes(frames: Any, output: "os.PathLike[str] | str", **options: Any) -> Dict
 
     Returns ``{"output": path, "summary": {...}, "modes": {...}, "shapes": {...},
     "bands": {...}, "points": {...}, "displacements": array}``: the tables of ``modes.csv``
-    (frequency_hz, damping_ratio, damping_half_power, mac_max_other), ``shapes.csv``,
+    (frequency_hz, damping_ratio, damping_half_power, mac_max_other, damping_log_decrement,
+    damping_rel_sd_bound), ``shapes.csv``,
     ``bands.csv`` and ``points.csv`` as dicts of numpy columns, and ``displacements.npy``
     memory-mapped: float32 (frames, measured points, 2), ``[..., 0]`` = dx, ``[..., 1]`` = dy,
     px. Raises ``ValueError`` for parameters, ``OSError`` for files, ``RuntimeError`` for the

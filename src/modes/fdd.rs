@@ -240,3 +240,202 @@ pub fn efdd<'a>(
         crossings: crossings.len(),
     }
 }
+
+/// The SDOF bell fitted in the frequency domain: natural frequency and damping ratio.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct SdofFit {
+    /// Natural frequency, Hz.
+    pub frequency_hz: f64,
+    /// Damping ratio.
+    pub damping_ratio: f64,
+}
+
+/// Lines on each side of the peak that the frequency-domain fit uses at least, and at most.
+pub const FIT_LINES: (usize, usize) = (4, 8);
+
+/// The expected Welch density of a single-degree-of-freedom displacement driven by white noise,
+/// up to scale, at lines `lines` of segments of `n` samples (Hann) at `fs` Hz: the
+/// transform of its autocorrelation `R(τ) = e^{−ζω|τ|} (cos ω_d τ + ζ/√(1−ζ²) sin ω_d|τ|)`
+/// times the Hann window's own autocorrelation (the leakage that widens a lightly damped
+/// bell by about a line at coarse resolution). `cos_table[l][τ] = cos(2π l τ / n)`.
+fn sdof_density(fn_hz: f64, zeta: f64, fs: f64, cw: &[f64], cos_table: &[Vec<f64>]) -> Vec<f64> {
+    let wn = 2.0 * std::f64::consts::PI * fn_hz;
+    let q = (1.0 - zeta * zeta).sqrt();
+    let wd = wn * q;
+    let x: Vec<f64> = cw
+        .iter()
+        .enumerate()
+        .map(|(tau, c)| {
+            let t = tau as f64 / fs;
+            let r = (-zeta * wn * t).exp() * ((wd * t).cos() + zeta / q * (wd * t).sin());
+            if tau == 0 {
+                r * c
+            } else {
+                2.0 * r * c
+            }
+        })
+        .collect();
+    cos_table
+        .iter()
+        .map(|row| row.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>())
+        .collect()
+}
+
+/// The Whittle negative log-likelihood of the bell `p` under `A·g + B` (`g` the model's shape,
+/// `A > 0` its scale and `B ≥ 0` a white floor, both profiled out by Fisher scoring).
+fn whittle(p: &[f64], g: &[f64]) -> f64 {
+    let gmax = g.iter().cloned().fold(0.0, f64::max);
+    if gmax.is_nan() || gmax <= 0.0 {
+        return f64::INFINITY;
+    }
+    let g: Vec<f64> = g.iter().map(|v| v.max(1e-9 * gmax)).collect();
+    let mut a = p.iter().zip(&g).map(|(p, g)| p / g).sum::<f64>() / p.len() as f64;
+    let mut b = 0.0;
+    for _ in 0..30 {
+        let (mut m00, mut m01, mut m11, mut v0, mut v1) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (p, g) in p.iter().zip(&g) {
+            let s = a * g + b;
+            let w = 1.0 / (s * s);
+            m00 += w * g * g;
+            m01 += w * g;
+            m11 += w;
+            v0 += w * g * p;
+            v1 += w * p;
+        }
+        let det = m00 * m11 - m01 * m01;
+        if det.is_nan() || det <= 0.0 {
+            break;
+        }
+        let (na, nb) = ((m11 * v0 - m01 * v1) / det, (m00 * v1 - m01 * v0) / det);
+        let (na, nb) = if nb < 0.0 { (v0 / m00, 0.0) } else { (na, nb) };
+        if na.is_nan() || na <= 0.0 {
+            break;
+        }
+        let done = (na - a).abs() <= 1e-9 * a && (nb - b).abs() <= 1e-9 * (a * gmax);
+        a = na;
+        b = nb;
+        if done {
+            break;
+        }
+    }
+    p.iter()
+        .zip(&g)
+        .map(|(p, g)| {
+            let s = a * g + b;
+            s.ln() + p / s
+        })
+        .sum()
+}
+
+/// Fit the SDOF bell of the mode at line `peak` to the first singular value `s1` (lines
+/// `0..=n/2`, zero outside the analysed band) in the frequency domain: the Whittle
+/// (maximum-likelihood) fit of [`sdof_density`] (leakage included) plus a white floor over the
+/// lines `bell` widened to at least [`FIT_LINES`]`.0` and at most `.1` on each side of the peak,
+/// kept inside `allowed` (the analysed band, and half-way to the neighbouring modes). The
+/// search covers the natural frequency within 1.5 lines of the peak and the damping ratio from
+/// 0.1 % to 30 % on a grid, refined three times. `None` where fewer than 5 lines are usable or the
+/// best damping lies on the search's edge.
+///
+/// Why beside EFDD: the log decrement of the bell's autocorrelation uses a few extrema of a
+/// noisy estimate; on 2 %-damped oscillators of 2,000 samples its spread was 1.7 times this
+/// fit's (a numpy model, 40 seeds: within 25 % of the truth in 45/40/93 % of them at 15/28/41
+/// Hz against 75/72/72 %).
+pub fn sdof_fit(
+    s1: &[f64],
+    peak: usize,
+    bell: (usize, usize),
+    allowed: (usize, usize),
+    n: usize,
+    fs: f64,
+) -> Option<SdofFit> {
+    let lines = n / 2 + 1;
+    let lo = bell
+        .0
+        .min(peak.saturating_sub(FIT_LINES.0))
+        .max(peak.saturating_sub(FIT_LINES.1))
+        .max(allowed.0)
+        .max(1);
+    let hi = bell
+        .1
+        .max(peak + FIT_LINES.0)
+        .min(peak + FIT_LINES.1)
+        .min(allowed.1)
+        .min(lines - 1);
+    let used: Vec<usize> = (lo..=hi).filter(|&l| s1[l] > 0.0).collect();
+    if used.len() < 5 {
+        return None;
+    }
+    let p: Vec<f64> = used.iter().map(|&l| s1[l]).collect();
+    let window = super::spectrum::hann(n);
+    let u: f64 = window.iter().map(|w| w * w).sum();
+    let cw: Vec<f64> = (0..n)
+        .map(|t| (0..n - t).map(|k| window[k] * window[k + t]).sum::<f64>() / u)
+        .collect();
+    let cos_table: Vec<Vec<f64>> = used
+        .iter()
+        .map(|&l| {
+            (0..n)
+                .map(|t| (2.0 * std::f64::consts::PI * (l * t % n) as f64 / n as f64).cos())
+                .collect()
+        })
+        .collect();
+    let df = fs / n as f64;
+    let cost = |f: f64, lz: f64| whittle(&p, &sdof_density(f, lz.exp(), fs, &cw, &cos_table));
+    let (zlo, zhi) = (1e-3f64.ln(), 0.3f64.ln());
+    let (mut fc, mut zc) = (peak as f64 * df, 0.02f64.ln());
+    let (mut fspan, mut zspan) = (1.5 * df, zhi - zlo);
+    let mut best = f64::INFINITY;
+    for (nf, nz, first) in [
+        (31usize, 41usize, true),
+        (21, 21, false),
+        (21, 21, false),
+        (21, 21, false),
+    ] {
+        let (f0, z0) = if first {
+            (fc - fspan, zlo)
+        } else {
+            (fc - fspan, (zc - zspan).max(zlo))
+        };
+        let z1 = if first { zhi } else { (zc + zspan).min(zhi) };
+        let (mut bf, mut bz) = (fc, zc);
+        for i in 0..nf {
+            let f = f0 + 2.0 * fspan * i as f64 / (nf - 1) as f64;
+            if !(f > 0.0 && f < fs / 2.0) {
+                continue;
+            }
+            for j in 0..nz {
+                let lz = z0 + (z1 - z0) * j as f64 / (nz - 1) as f64;
+                let c = cost(f, lz);
+                if c < best {
+                    best = c;
+                    bf = f;
+                    bz = lz;
+                }
+            }
+        }
+        fc = bf;
+        zc = bz;
+        fspan = 2.0 * fspan / (nf - 1) as f64 * 2.0;
+        zspan = if first {
+            2.0 * (zhi - zlo) / (nz - 1) as f64
+        } else {
+            2.0 * zspan / (nz - 1) as f64 * 2.0
+        };
+    }
+    let edge = 0.02;
+    if !best.is_finite() || zc <= zlo + edge || zc >= zhi - edge {
+        return None;
+    }
+    Some(SdofFit {
+        frequency_hz: fc,
+        damping_ratio: zc.exp(),
+    })
+}
+
+/// The least relative standard deviation any estimator of a damping ratio `zeta` at
+/// `frequency_hz` can have from a record of `seconds` of a white-noise-driven response:
+/// `1/√(ζ ω T)` (the Whittle information of a resonance's half-width, amplitude profiled out).
+/// 2 % at 15 Hz from 20 s: 16 %; from the beam's 0.5 s at 18 Hz: 94 %.
+pub fn damping_spread_bound(zeta: f64, frequency_hz: f64, seconds: f64) -> f64 {
+    1.0 / (zeta * 2.0 * std::f64::consts::PI * frequency_hz * seconds).sqrt()
+}

@@ -140,6 +140,22 @@ pub(crate) fn percent(v: Option<f64>) -> String {
         .unwrap_or_else(|| "–".into())
 }
 
+/// Above this least relative spread a damping ratio is reported as not measurable.
+pub const DAMPING_SPREAD_LIMIT: f64 = 0.5;
+
+/// The least spread of a damping ratio in words: "spread ≥ ±15 %", or that the record is too
+/// short (above [`DAMPING_SPREAD_LIMIT`]).
+pub(crate) fn spread(s: f64) -> String {
+    if s > DAMPING_SPREAD_LIMIT {
+        format!(
+            "spread ≥ ±{:.0} %: too short a record to measure damping",
+            100.0 * s
+        )
+    } else {
+        format!("spread ≥ ±{:.0} %", 100.0 * s)
+    }
+}
+
 /// One identified mode.
 #[derive(Clone, Debug, Serialize)]
 pub struct Mode {
@@ -147,12 +163,19 @@ pub struct Mode {
     pub mode: usize,
     /// Natural frequency, Hz (EFDD).
     pub frequency_hz: f64,
-    /// Damping ratio (EFDD; `None` when the bell was too short).
+    /// Damping ratio: the SDOF bell's frequency-domain fit ([`fdd::sdof_fit`]), else (where
+    /// the fit fails) EFDD's log decrement; `None` when neither has enough of the bell.
     pub damping_ratio: Option<f64>,
     /// Damping ratio from the half-power bandwidth.
     pub damping_half_power: Option<f64>,
     /// Largest MAC with another mode.
     pub mac_max_other: f64,
+    /// Damping ratio from EFDD's log decrement of the bell's autocorrelation.
+    pub damping_log_decrement: Option<f64>,
+    /// The least relative standard deviation of `damping_ratio` that any estimator has at this
+    /// record length, `1/√(ζ ω T)` ([`fdd::damping_spread_bound`]): 0.16 means ±16 % of ζ at
+    /// best.
+    pub damping_rel_sd_bound: Option<f64>,
     /// Frequency of the first singular value's peak line, Hz.
     pub peak_hz: f64,
     /// `s₁` at the peak, px²/Hz.
@@ -242,10 +265,14 @@ impl std::fmt::Display for ModesResult {
         for m in &self.modes {
             writeln!(
                 f,
-                "mode {}: {:.4} Hz, damping {} (half-power {}), max MAC with another mode {:.3}",
+                "mode {}: {:.4} Hz, damping {} ({}log decrement {}, half-power {}), max MAC with another mode {:.3}",
                 m.mode,
                 m.frequency_hz,
                 percent(m.damping_ratio),
+                m.damping_rel_sd_bound
+                    .map(|s| format!("{}; ", spread(s)))
+                    .unwrap_or_default(),
+                percent(m.damping_log_decrement),
                 percent(m.damping_half_power),
                 m.mac_max_other
             )?;
@@ -572,6 +599,18 @@ pub fn run_modes(
         .enumerate()
         .map(|(i, pk)| {
             let fit = fdd::efdd(&s1, Some(&s2), &u1_at, pk.line, seg, fps);
+            // The frequency-domain fit, inside the band and half-way to the next modes.
+            let left = if i > 0 {
+                (picked[i - 1].line + pk.line).div_ceil(2)
+            } else {
+                lo
+            };
+            let right = picked
+                .get(i + 1)
+                .map(|q| (pk.line + q.line) / 2)
+                .unwrap_or(hi);
+            let sdof = fdd::sdof_fit(&s1, pk.line, fit.bell, (left, right), seg, fps);
+            let damping_ratio = sdof.map(|f| f.damping_ratio).or(fit.damping_ratio);
             // The shape: the bell's singular vectors, phase-aligned to the peak's and weighted
             // by s1 (less noise than the peak line alone).
             let up = &u1[pk.line];
@@ -594,9 +633,12 @@ pub fn run_modes(
             Mode {
                 mode: i + 1,
                 frequency_hz: fit.frequency_hz,
-                damping_ratio: fit.damping_ratio,
+                damping_ratio,
                 damping_half_power: fit.damping_half_power,
                 mac_max_other: 0.0,
+                damping_log_decrement: fit.damping_ratio,
+                damping_rel_sd_bound: damping_ratio
+                    .map(|z| fdd::damping_spread_bound(z, fit.frequency_hz, frames as f64 / fps)),
                 peak_hz: pk.line as f64 * df,
                 s1: pk.value,
                 shape,

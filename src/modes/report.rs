@@ -258,19 +258,24 @@ pub fn html(dir: &Path, r: &ModesResult, p: &ModesParams, input: &str) -> Result
         "<h2>Spectrum</h2><img alt=\"singular values\" src=\"{}\">",
         data_uri(&dir.join("svd.png"))?
     );
-    h.push_str("<h2>Modes</h2>\n<table><tr><th>mode</th><th>frequency (Hz)</th><th>damping ratio (EFDD)</th><th>damping ratio (half-power)</th><th>max MAC with another mode</th></tr>\n");
+    h.push_str("<h2>Modes</h2>\n<table><tr><th>mode</th><th>frequency (Hz)</th><th>damping ratio (bell fit)</th><th>least spread of it at this length</th><th>damping ratio (EFDD log decrement)</th><th>damping ratio (half-power)</th><th>max MAC with another mode</th></tr>\n");
     for m in &r.modes {
         let _ = writeln!(
             h,
-            "<tr><td>{}</td><td>{:.4}</td><td>{}</td><td>{}</td><td>{:.3}</td></tr>",
+            "<tr><td>{}</td><td>{:.4}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.3}</td></tr>",
             m.mode,
             m.frequency_hz,
             super::percent(m.damping_ratio),
+            m.damping_rel_sd_bound
+                .map(super::spread)
+                .unwrap_or_else(|| "–".into()),
+            super::percent(m.damping_log_decrement),
             super::percent(m.damping_half_power),
             m.mac_max_other
         );
     }
     h.push_str("</table>\n");
+    h.push_str("<p>Damping: the SDOF bell of the first singular value fitted in the frequency domain (Whittle likelihood, the Hann window's leakage included); EFDD's log decrement and the half-power width beside it. The spread column is the least relative standard deviation any estimator can have from this record, 1/√(ζ·2πf·T): a damping ratio whose spread is comparable to itself is not a measurement.</p>\n");
     if r.modes.is_empty() {
         h.push_str("<p>No peak of the first singular value stands 10 dB above the band's median: no mode identified.</p>\n");
     }

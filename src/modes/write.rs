@@ -69,16 +69,20 @@ pub fn write_all(
         );
     }
     save(&dir.join("bands.csv"), &s)?;
-    let mut s = String::from("mode,frequency_hz,damping_ratio,damping_half_power,mac_max_other\n");
+    let mut s = String::from(
+        "mode,frequency_hz,damping_ratio,damping_half_power,mac_max_other,damping_log_decrement,damping_rel_sd_bound\n",
+    );
     for m in &r.modes {
         let _ = writeln!(
             s,
-            "{},{:.6},{},{},{:.6}",
+            "{},{:.6},{},{},{:.6},{},{}",
             m.mode,
             m.frequency_hz,
             opt(m.damping_ratio),
             opt(m.damping_half_power),
-            m.mac_max_other
+            m.mac_max_other,
+            opt(m.damping_log_decrement),
+            opt(m.damping_rel_sd_bound)
         );
     }
     save(&dir.join("modes.csv"), &s)?;

@@ -80,6 +80,76 @@ fn efdd_of_a_single_oscillator_recovers_frequency_and_damping() {
     let z = fit.damping_ratio.unwrap();
     assert!((fit.frequency_hz / 21.3 - 1.0).abs() < 0.003, "{fit:?}");
     assert!((z / 0.02 - 1.0).abs() < 0.25, "{fit:?}");
+    // The frequency-domain fit of the same bell: 160 s hold ζωT = 428 decay constants, so its
+    // least spread is 4.8 % (`damping_spread_bound`); allow three of them.
+    let bound = fdd::damping_spread_bound(0.02, 21.3, p.frames as f64 / p.fps);
+    assert!((bound - 0.048).abs() < 0.001, "{bound}");
+    let sdof = fdd::sdof_fit(&s, pk[0].line, fit.bell, (1, n / 2), n, p.fps).unwrap();
+    eprintln!("single oscillator: EFDD {fit:?}, fit {sdof:?}");
+    assert!((sdof.frequency_hz / 21.3 - 1.0).abs() < 0.003, "{sdof:?}");
+    assert!(
+        (sdof.damping_ratio / 0.02 - 1.0).abs() < 3.0 * bound,
+        "{sdof:?}"
+    );
+}
+
+/// The bell fit on the expected Welch density of an oscillator computed another way: the
+/// continuous displacement density `1/((ω_n² − ω²)² + (2ζω_nω)²)` integrated against the Hann
+/// window's spectral power `|W(f − ν)|²` on a fine grid (the fit itself goes through the
+/// autocorrelation), plus a white floor. Noise-free, so the fit recovers ζ and f_n to within
+/// the integration's error; at 2 %, 1 % and 5 % damping (half-widths of 0.8, 0.4 and 2 lines).
+#[test]
+fn sdof_fit_recovers_an_exact_leaky_bell() {
+    let (n, fs) = (256usize, 100.0);
+    let df = fs / n as f64;
+    let w = spectrum::hann(n);
+    let power = |f: f64| -> f64 {
+        // |Σ w_k e^{−2πi f k / fs}|².
+        let (mut re, mut im) = (0.0, 0.0);
+        for (k, wk) in w.iter().enumerate() {
+            let a = -2.0 * std::f64::consts::PI * f * k as f64 / fs;
+            re += wk * a.cos();
+            im += wk * a.sin();
+        }
+        re * re + im * im
+    };
+    // |W|² on ±24 lines, 200 points per line.
+    let kernel: Vec<f64> = (0..=48 * 200)
+        .map(|j| power((j as f64 - 4800.0) / 200.0 * df))
+        .collect();
+    for (f0, z0) in [(15.3, 0.02), (27.5, 0.01), (41.1, 0.05)] {
+        let wn = 2.0 * std::f64::consts::PI * f0;
+        let density = |f: f64| {
+            let w = 2.0 * std::f64::consts::PI * f;
+            1.0 / ((wn * wn - w * w).powi(2) + (2.0 * z0 * wn * w).powi(2))
+        };
+        let lines = n / 2 + 1;
+        let mut s = vec![0.0; lines];
+        for (l, v) in s.iter_mut().enumerate().skip(1) {
+            // The sampled motion's density is the continuous one's periodic sum (aliases).
+            let fl = l as f64 * df;
+            let mut acc = 0.0;
+            for (j, k) in kernel.iter().enumerate() {
+                let nu = fl - (j as f64 - 4800.0) / 200.0 * df;
+                acc += k * (-3..=3).map(|a| density(nu + a as f64 * fs)).sum::<f64>();
+            }
+            *v = acc;
+        }
+        let peak_val = s.iter().cloned().fold(0.0, f64::max);
+        for v in s.iter_mut().skip(1) {
+            *v += 0.01 * peak_val;
+        }
+        let peak = (1..lines).max_by(|&a, &b| s[a].total_cmp(&s[b])).unwrap();
+        let fit = fdd::sdof_fit(&s, peak, (peak, peak), (1, lines - 1), n, fs).unwrap();
+        eprintln!(
+            "exact bell {f0} Hz, ζ {z0}: {:e} Hz off, ζ {:.9}",
+            fit.frequency_hz - f0,
+            fit.damping_ratio
+        );
+        assert!((fit.frequency_hz / f0 - 1.0).abs() < 1e-3, "{fit:?}");
+        // Measured ≤ 0.06 %.
+        assert!((fit.damping_ratio / z0 - 1.0).abs() < 0.005, "{fit:?}");
+    }
 }
 
 /// Every file the analysis writes, checked for shape and content.
@@ -114,7 +184,9 @@ fn check_outputs(dir: &Path, r: &modes::ModesResult) {
     assert_eq!(shapes.lines().count(), 1 + r.modes.len() * r.measured.len());
     let modes_csv = std::fs::read_to_string(dir.join("modes.csv")).unwrap();
     assert!(
-        modes_csv.starts_with("mode,frequency_hz,damping_ratio,damping_half_power,mac_max_other\n")
+        modes_csv.starts_with(
+            "mode,frequency_hz,damping_ratio,damping_half_power,mac_max_other,damping_log_decrement,damping_rel_sd_bound\n"
+        )
     );
     let html = std::fs::read_to_string(dir.join("report.html")).unwrap();
     assert!(
@@ -214,11 +286,23 @@ fn cantilever_modes_match_the_truth() {
             100.0 * ef
         );
         assert!(mac >= 0.98, "mode {} MAC {mac}", m.mode);
-        // The issue asks 25 %; this clip (14 segments) gives 22-41 % (the SDOF coordinate alone,
-        // without the video, gives 10-28 %): the estimator's spread at this length, see README.
+        // The issue's 25 %. The bell fit gives 2.19 / 2.29 / 2.27 % (EFDD's log decrement 2.81 /
+        // 2.46 / 2.44 %); the least spread at 20 s is 15 / 11 / 9 % (`damping_rel_sd_bound`),
+        // so another seed can miss: a numpy model of the fit met 25 % in 72-75 % of seeds per
+        // mode (README).
+        eprintln!(
+            "mode {}: damping fit {z:.4}, log decrement {:?}, least spread {:?}",
+            m.mode, m.damping_log_decrement, m.damping_rel_sd_bound
+        );
         assert!(
-            (z - truth.damping).abs() <= 0.5 * truth.damping,
+            (z - truth.damping).abs() <= 0.25 * truth.damping,
             "mode {} damping {z}",
+            m.mode
+        );
+        let bound = m.damping_rel_sd_bound.unwrap();
+        assert!(
+            (0.05..0.2).contains(&bound),
+            "mode {} spread {bound}",
             m.mode
         );
     }
@@ -344,6 +428,10 @@ fn real_beam_dominant_mode_matches_the_tracker() {
     let f = v["modes"][0]["frequency_hz"].as_f64().unwrap();
     eprintln!("beam: modes {f:.3} Hz, phase tracker's spectral peak {peak:.3} Hz");
     assert!((f - peak).abs() <= 1.0, "{f} vs {peak}");
+    // Half a second of an 18 Hz mode cannot fix its damping (≈ 1 decay constant at 2 %): the
+    // least spread says so (measured ±137 %) rather than let 0.9 % pass for a measurement.
+    let spread = v["modes"][0]["damping_rel_sd_bound"].as_f64().unwrap();
+    assert!(spread > modes::DAMPING_SPREAD_LIMIT, "spread {spread}");
     assert!(out.join("mode_1.png").is_file());
     // The beam fills the 640×40 frame: every column of points moves vertically in the mode.
     let shapes = phasemag::util::Table::read(&out.join("shapes.csv")).unwrap();
