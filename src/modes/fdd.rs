@@ -337,9 +337,10 @@ fn whittle(p: &[f64], g: &[f64]) -> f64 {
 /// best damping lies on the search's edge.
 ///
 /// Why beside EFDD: the log decrement of the bell's autocorrelation uses a few extrema of a
-/// noisy estimate; on 2 %-damped oscillators of 2,000 samples its spread was 1.7 times this
-/// fit's (a numpy model, 40 seeds: within 25 % of the truth in 45/40/93 % of them at 15/28/41
-/// Hz against 75/72/72 %).
+/// noisy estimate. On 2 %-damped oscillators of 2,000 samples (the cantilever synthetic's
+/// modal coordinates, 40 seeds, segments of 256) this fit's RMS error was 0.38 / 0.43 / 0.36 %
+/// at 15 / 28 / 41 Hz against the log decrement's 0.68 / 0.52 / 0.33 % (within 25 % of the
+/// truth in 31 / 31 / 34 of 40 seeds against 19 / 25 / 35).
 pub fn sdof_fit(
     s1: &[f64],
     peak: usize,

@@ -93,6 +93,96 @@ fn efdd_of_a_single_oscillator_recovers_frequency_and_damping() {
     );
 }
 
+/// The damping estimators over 40 seeds of the synthetic's exact modal coordinates (2,000
+/// samples at 100 Hz, segments of 256, 2 % at 15.3 / 27.5 / 41.1 Hz). Measured: the bell fit
+/// 1.94 ± 0.38, 2.01 ± 0.44, 1.86 ± 0.34 % (within 25 % in 31, 31, 34 of 40), EFDD's log
+/// decrement 1.99 ± 0.69, 2.07 ± 0.52, 2.01 ± 0.34 % (19, 25, 35 of 40); the least spread
+/// `1/√(ζωT)` is ± 0.32, 0.24, 0.20 %. So the fit is the better estimate where the bell spans
+/// a line or two (the lower modes) and no worse above, and within twice the bound.
+#[test]
+fn damping_fit_spread_over_seeds() {
+    let n = 256;
+    let seeds = 40;
+    let base = CantileverParams::default();
+    let mut fits = vec![Vec::new(); base.modes.len()];
+    let mut decs = vec![Vec::new(); base.modes.len()];
+    for seed in 0..seeds {
+        let p = CantileverParams {
+            seed,
+            ..base.clone()
+        };
+        let src = Cantilever::new(p.clone()).unwrap();
+        let df = p.fps / n as f64;
+        for (m, mode) in p.modes.iter().enumerate() {
+            let q: Vec<f64> = (0..p.frames).map(|k| src.coordinate(m, k)).collect();
+            let mut xf = spectrum::SegmentTransform::new(n);
+            let mut s = vec![0.0; n / 2 + 1];
+            for j in 0..spectrum::segment_count(q.len(), n) {
+                for (acc, z) in s.iter_mut().zip(xf.spectrum(&q[j * n / 2..j * n / 2 + n])) {
+                    *acc += z.norm_sqr();
+                }
+            }
+            let one = vec![rustfft::num_complex::Complex::new(1.0, 0.0)];
+            let u = |_: usize| -> Option<&[rustfft::num_complex::Complex<f64>]> { Some(&one) };
+            let l0 = (mode.frequency_hz / df).round() as usize;
+            let peak = (l0 - 2..=l0 + 2)
+                .max_by(|&a, &b| s[a].total_cmp(&s[b]))
+                .unwrap();
+            let e = fdd::efdd(&s, None, &u, peak, n, p.fps);
+            let f = fdd::sdof_fit(&s, peak, e.bell, (1, n / 2), n, p.fps).unwrap();
+            fits[m].push(f.damping_ratio);
+            decs[m].push(e.damping_ratio.unwrap_or(f64::NAN));
+        }
+    }
+    let stats = |v: &[f64]| {
+        let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt();
+        let within = v.iter().filter(|x| (*x / 0.02 - 1.0).abs() <= 0.25).count();
+        (mean, sd, within)
+    };
+    let mut total = (0.0, 0.0);
+    for (m, mode) in base.modes.iter().enumerate() {
+        let (fm, fs, fw) = stats(&fits[m]);
+        let (dm, ds, dw) = stats(&decs[m]);
+        let bound =
+            fdd::damping_spread_bound(0.02, mode.frequency_hz, base.frames as f64 / base.fps);
+        eprintln!(
+            "{} Hz: fit {:.3} ± {:.3} % ({fw}/{seeds} within 25 %), log decrement {:.3} ± {:.3} % ({dw}/{seeds}), least spread ± {:.3} %",
+            mode.frequency_hz,
+            100.0 * fm,
+            100.0 * fs,
+            100.0 * dm,
+            100.0 * ds,
+            100.0 * 0.02 * bound
+        );
+        let rms = |v: &[f64]| {
+            let v: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+            (v.iter().map(|x| (x - 0.02).powi(2)).sum::<f64>() / v.len() as f64).sqrt()
+        };
+        let (fr, dr) = (rms(&fits[m]), rms(&decs[m]));
+        total.0 += fr * fr;
+        total.1 += dr * dr;
+        assert!((fm / 0.02 - 1.0).abs() < 0.1, "fit mean {fm}");
+        assert!(
+            fr < 1.1 * dr,
+            "fit RMS error {fr} against the log decrement's {dr}"
+        );
+        assert!(
+            fs < 2.0 * 0.02 * bound,
+            "fit spread {fs} against the bound {}",
+            0.02 * bound
+        );
+        eprintln!(
+            "  RMS error: fit {:.3} %, log decrement {:.3} %",
+            100.0 * fr,
+            100.0 * dr
+        );
+    }
+    // Over the three modes the fit's squared error is well below the log decrement's.
+    assert!(total.0 < 0.7 * total.1, "{total:?}");
+}
+
 /// The bell fit on the expected Welch density of an oscillator computed another way: the
 /// continuous displacement density `1/((ω_n² − ω²)² + (2ζω_nω)²)` integrated against the Hann
 /// window's spectral power `|W(f − ν)|²` on a fine grid (the fit itself goes through the
@@ -288,8 +378,8 @@ fn cantilever_modes_match_the_truth() {
         assert!(mac >= 0.98, "mode {} MAC {mac}", m.mode);
         // The 25 %. The bell fit gives 2.19 / 2.29 / 2.27 % (EFDD's log decrement 2.81 /
         // 2.46 / 2.44 %); the least spread at 20 s is 15 / 11 / 9 % (`damping_rel_sd_bound`),
-        // so another seed can miss: a numpy model of the fit met 25 % in 72-75 % of seeds per
-        // mode (README).
+        // so another seed can miss: on the exact modal coordinates the fit met 25 % in 31 / 31
+        // / 34 of 40 seeds (`damping_fit_spread_over_seeds`).
         eprintln!(
             "mode {}: damping fit {z:.4}, log decrement {:?}, least spread {:?}",
             m.mode, m.damping_log_decrement, m.damping_rel_sd_bound
