@@ -92,6 +92,6 @@ bench: setup
 
 # The 5,000-frame streaming memory check (2-7 minutes on lavapipe), the modes peak-memory
 # check (1,000 against 4,000 frames, ≈ 3 minutes) and the Lagrangian field on the full-size
-# textured clip (≈ 2 minutes); not part of make test.
+# textured and flat clips (≈ 2 minutes each); not part of make test.
 test-long: setup
 	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release --test suite -- --ignored --nocapture long_stream:: lagrangian::

@@ -508,3 +508,23 @@ fn lagrangian_field_on_the_full_size_textured_clip() {
     eprintln!("full-size textured: field RMS {:.4} px", m.field_rms);
     assert!(m.field_rms < 0.05, "field RMS error {} px", m.field_rms);
 }
+
+/// The same on the full-size flat Table 1 clip (the square on a flat background, 5.8 px of
+/// motion against the small clip's 1.74): every node with structure sees the square's edges.
+/// Measured 0.031 px at the top-half-confidence nodes (the small clip: 0.017), the filled
+/// interior 0.020 px: the 0.02 is not met at full size. The bounds guard against
+/// regressions. ≈ 1.5 minutes on lavapipe: `make test-long`.
+#[test]
+#[ignore = "the full-size clip takes ≈ 2 minutes on lavapipe: make test-long"]
+fn lagrangian_field_on_the_full_size_flat_clip() {
+    if gpu().is_none() {
+        return;
+    }
+    let m = run_lagrangian(&SynthParams::default(), &[0.0], Temporal::Ideal);
+    eprintln!(
+        "full-size flat: field RMS {:.4} px, filled {:.4} px",
+        m.field_rms, m.filled_rms
+    );
+    assert!(m.field_rms < 0.04, "field RMS error {} px", m.field_rms);
+    assert!(m.filled_rms < 0.03, "filled RMS error {} px", m.filled_rms);
+}

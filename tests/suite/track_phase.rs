@@ -220,3 +220,152 @@ fn phase_tracker_kernel_matches_cpu() {
         }
     }
 }
+
+/// The displacement field's kernel (`shaders/phase_field.wgsl`) against a CPU f64 twin of its
+/// six sums per (point, band image), on seeded random coefficients, plain and warped (the
+/// current band read at the window moved by the estimate's whole band pixels, modulo the size). Points lie near the borders
+/// too (the window is clamped), estimates span several band pixels. Tolerance: 1e-4 of the
+/// largest magnitude of each sum over the items (f32 sums of ≤ 64 terms).
+#[test]
+fn field_kernel_matches_cpu() {
+    use phasemag::field::{kernel_source, FieldParams};
+    use phasemag::gpu::Batch;
+    let Some(g) = crate::common::gpu() else {
+        return;
+    };
+    let (hb, wb, count) = (24usize, 32usize, 2usize);
+    let mut rng = crate::common::Rng::new(5);
+    let mut random = |n: usize| -> Vec<[f32; 2]> {
+        (0..n)
+            .map(|_| {
+                let (a, p) = (
+                    0.2 + rng.next() + 0.5,
+                    2.0 * std::f64::consts::PI * rng.next(),
+                );
+                [(a * p.cos()) as f32, (a * p.sin()) as f32]
+            })
+            .collect()
+    };
+    let coef = random(hb * wb * count);
+    let refc = random(hb * wb * count);
+    // Frame px; band px = frame px · (sx, sy) = / 2.
+    let pts: Vec<[f32; 4]> = vec![
+        [30.0, 20.0, 0.3, -0.2],
+        [1.0, 2.0, 2.6, 1.4],
+        [62.5, 46.0, -3.1, 4.2],
+        [17.2, 40.7, -0.9, -2.6],
+        [45.0, 9.0, 5.5, 0.1],
+    ];
+    let fp = FieldParams {
+        hb: hb as u32,
+        wb: wb as u32,
+        count: count as u32,
+        npts: pts.len() as u32,
+        sx: 0.5,
+        sy: 0.5,
+        rx: 3.0,
+        ry: 2.5,
+    };
+    let arg =
+        |a: [f64; 2], b: [f64; 2]| (a[1] * b[0] - a[0] * b[1]).atan2(a[0] * b[0] + a[1] * b[1]);
+    let wrap = |x: f64| x - 2.0 * std::f64::consts::PI * (x / (2.0 * std::f64::consts::PI)).round();
+    let c64 = |v: &[[f32; 2]], i: usize| [v[i][0] as f64, v[i][1] as f64];
+    for warped in [false, true] {
+        let kernel = g.kernel_from(&kernel_source(warped)).unwrap();
+        let bc = g.buffer_from("coef", &coef).unwrap();
+        let br = g.buffer_from("refc", &refc).unwrap();
+        let bp = g.buffer_from("pts", &pts).unwrap();
+        let bs = g
+            .buffer("sums", (pts.len() * count * 6 * 4) as u64)
+            .unwrap();
+        let bf = g.buffer_from("fp", &[fp]).unwrap();
+        let bind = g
+            .bind_named(
+                &kernel,
+                &[
+                    ("coef", (&bc).into()),
+                    ("refc", (&br).into()),
+                    ("pts", (&bp).into()),
+                    ("sums", (&bs).into()),
+                    ("fp", (&bf).into()),
+                ],
+            )
+            .unwrap();
+        let (grid, _) = g.grid((pts.len() * count).div_ceil(64) as u64).unwrap();
+        let mut b = Batch::new();
+        b.dispatch(&kernel, &bind, grid);
+        g.submit(&b);
+        let got: Vec<f32> = g.read(&bs, 0, pts.len() * count * 6).unwrap();
+        let (sx, sy) = (fp.sx as f64, fp.sy as f64);
+        let (rx, ry) = (fp.rx as f64, fp.ry as f64);
+        let mut want = vec![[0.0f64; 6]; pts.len() * count];
+        for (p, pt) in pts.iter().enumerate() {
+            let (cx, cy) = (pt[0] as f64 * sx, pt[1] as f64 * sy);
+            let clampi = |lo: f64, hi: f64, n: usize| -> (usize, usize) {
+                let a = lo.floor().clamp(0.0, (n - 1) as f64) as usize;
+                let b = hi.ceil().clamp((a + 1) as f64, n as f64) as usize;
+                (a, b)
+            };
+            let (i0, i1) = clampi(cy - ry, cy + ry, hb);
+            let (j0, j1) = clampi(cx - rx, cx + rx, wb);
+            let (ni, nj) = if warped {
+                (
+                    (pt[3] as f64 * sy).round() as i64,
+                    (pt[2] as f64 * sx).round() as i64,
+                )
+            } else {
+                (0, 0)
+            };
+            let rest = (pt[2] as f64 - nj as f64 / sx, pt[3] as f64 - ni as f64 / sy);
+            for img in 0..count {
+                let base = img * hb * wb;
+                let at = |i: usize, j: usize| base + (i % hb) * wb + (j % wb);
+                let acc = &mut want[p * count + img];
+                for i in i0..i1 {
+                    for j in j0..j1 {
+                        let ci = (i as i64 + ni).rem_euclid(hb as i64) as usize;
+                        let cj = (j as i64 + nj).rem_euclid(wb as i64) as usize;
+                        let cr = c64(&refc, at(i, j));
+                        let c = c64(&coef, at(ci, cj));
+                        let gx = 0.25
+                            * sx
+                            * (arg(c64(&refc, at(i, j + 1)), cr)
+                                + arg(cr, c64(&refc, at(i, j + wb - 1)))
+                                + arg(c64(&coef, at(ci, cj + 1)), c)
+                                + arg(c, c64(&coef, at(ci, cj + wb - 1))));
+                        let gy = 0.25
+                            * sy
+                            * (arg(c64(&refc, at(i + 1, j)), cr)
+                                + arg(cr, c64(&refc, at(i + hb - 1, j)))
+                                + arg(c64(&coef, at(ci + 1, cj)), c)
+                                + arg(c, c64(&coef, at(ci + hb - 1, cj))));
+                        let w =
+                            ((cr[0] * cr[0] + cr[1] * cr[1]) * (c[0] * c[0] + c[1] * c[1])).sqrt();
+                        let r = wrap(arg(c, cr) + gx * rest.0 + gy * rest.1);
+                        acc[0] += w * gx * gx;
+                        acc[1] += w * gx * gy;
+                        acc[2] += w * gy * gy;
+                        acc[3] += w * gx * r;
+                        acc[4] += w * gy * r;
+                        acc[5] += w;
+                    }
+                }
+            }
+        }
+        for q in 0..6 {
+            let scale = want
+                .iter()
+                .fold(0.0f64, |m, v| m.max(v[q].abs()))
+                .max(1e-30);
+            for (k, w) in want.iter().enumerate() {
+                let e = (got[k * 6 + q] as f64 - w[q]).abs() / scale;
+                assert!(
+                    e <= 1e-4,
+                    "warped {warped}, item {k} sum {q}: GPU {} vs CPU {} ({e:.2e})",
+                    got[k * 6 + q],
+                    w[q]
+                );
+            }
+        }
+    }
+}
