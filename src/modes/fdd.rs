@@ -137,18 +137,12 @@ pub fn efdd<'a>(
         }
     }
     FftPlanner::new().plan_fft_inverse(m).process(&mut spec);
-    let window = super::spectrum::hann(n);
-    let u: f64 = window.iter().map(|w| w * w).sum();
     // Linear autocorrelation of the window at lag τ (in samples), interpolated at τ = j/4.
+    let cw = hann_autocorrelation(n);
     let lag_w = |tau: f64| -> f64 {
         let t0 = tau.floor() as usize;
         let fr = tau - t0 as f64;
-        let at = |t: usize| -> f64 {
-            if t >= n {
-                return 0.0;
-            }
-            (0..n - t).map(|k| window[k] * window[k + t]).sum::<f64>() / u
-        };
+        let at = |t: usize| cw.get(t).copied().unwrap_or(0.0);
         at(t0) * (1.0 - fr) + at(t0 + 1) * fr
     };
     let half = m / 2;
@@ -239,6 +233,16 @@ pub fn efdd<'a>(
         bell: (lo, hi),
         crossings: crossings.len(),
     }
+}
+
+/// The linear autocorrelation of the `n`-sample Hann window at lags `0..n`, normalised by its
+/// energy (1 at lag 0): what Welch's segments multiply a correlation function by.
+fn hann_autocorrelation(n: usize) -> Vec<f64> {
+    let window = super::spectrum::hann(n);
+    let u: f64 = window.iter().map(|w| w * w).sum();
+    (0..n)
+        .map(|t| (0..n - t).map(|k| window[k] * window[k + t]).sum::<f64>() / u)
+        .collect()
 }
 
 /// The SDOF bell fitted in the frequency domain: natural frequency and damping ratio.
@@ -367,11 +371,7 @@ pub fn sdof_fit(
         return None;
     }
     let p: Vec<f64> = used.iter().map(|&l| s1[l]).collect();
-    let window = super::spectrum::hann(n);
-    let u: f64 = window.iter().map(|w| w * w).sum();
-    let cw: Vec<f64> = (0..n)
-        .map(|t| (0..n - t).map(|k| window[k] * window[k + t]).sum::<f64>() / u)
-        .collect();
+    let cw = hann_autocorrelation(n);
     let cos_table: Vec<Vec<f64>> = used
         .iter()
         .map(|&l| {
@@ -382,22 +382,15 @@ pub fn sdof_fit(
         .collect();
     let df = fs / n as f64;
     let cost = |f: f64, lz: f64| whittle(&p, &sdof_density(f, lz.exp(), fs, &cw, &cos_table));
+    // Each round searches fc ± fspan and zc ± zspan (ln ζ, kept inside the bounds), then
+    // centres on its best and narrows both spans to two of its steps.
     let (zlo, zhi) = (1e-3f64.ln(), 0.3f64.ln());
-    let (mut fc, mut zc) = (peak as f64 * df, 0.02f64.ln());
-    let (mut fspan, mut zspan) = (1.5 * df, zhi - zlo);
+    let (mut fc, mut zc) = (peak as f64 * df, 0.5 * (zlo + zhi));
+    let (mut fspan, mut zspan) = (1.5 * df, 0.5 * (zhi - zlo));
     let mut best = f64::INFINITY;
-    for (nf, nz, first) in [
-        (31usize, 41usize, true),
-        (21, 21, false),
-        (21, 21, false),
-        (21, 21, false),
-    ] {
-        let (f0, z0) = if first {
-            (fc - fspan, zlo)
-        } else {
-            (fc - fspan, (zc - zspan).max(zlo))
-        };
-        let z1 = if first { zhi } else { (zc + zspan).min(zhi) };
+    for (nf, nz) in [(31usize, 41usize), (21, 21), (21, 21), (21, 21)] {
+        let f0 = fc - fspan;
+        let (z0, z1) = ((zc - zspan).max(zlo), (zc + zspan).min(zhi));
         let (mut bf, mut bz) = (fc, zc);
         for i in 0..nf {
             let f = f0 + 2.0 * fspan * i as f64 / (nf - 1) as f64;
@@ -416,12 +409,8 @@ pub fn sdof_fit(
         }
         fc = bf;
         zc = bz;
-        fspan = 2.0 * fspan / (nf - 1) as f64 * 2.0;
-        zspan = if first {
-            2.0 * (zhi - zlo) / (nz - 1) as f64
-        } else {
-            2.0 * zspan / (nz - 1) as f64 * 2.0
-        };
+        fspan = 2.0 * (2.0 * fspan / (nf - 1) as f64);
+        zspan = 2.0 * (2.0 * zspan / (nz - 1) as f64);
     }
     let edge = 0.02;
     if !best.is_finite() || zc <= zlo + edge || zc >= zhi - edge {

@@ -53,6 +53,23 @@ fn welch_density_integrates_to_the_variance_of_a_sine() {
     assert_eq!(spectrum::default_segment(100_000), 512);
 }
 
+/// The summed power of `q`'s Hann segments of `n` samples at 50 % overlap (Welch, unscaled).
+fn welch_power(q: &[f64], n: usize) -> Vec<f64> {
+    let mut xf = spectrum::SegmentTransform::new(n);
+    let mut s = vec![0.0; n / 2 + 1];
+    for j in 0..spectrum::segment_count(q.len(), n) {
+        for (acc, z) in s.iter_mut().zip(xf.spectrum(&q[j * n / 2..j * n / 2 + n])) {
+            *acc += z.norm_sqr();
+        }
+    }
+    s
+}
+
+/// The singular vector of a single channel.
+fn one_channel() -> Vec<Complex64> {
+    vec![Complex64::new(1.0, 0.0)]
+}
+
 #[test]
 fn efdd_of_a_single_oscillator_recovers_frequency_and_damping() {
     // One channel: the modal coordinate of the synthetic alone (an exact SDOF response to
@@ -66,15 +83,9 @@ fn efdd_of_a_single_oscillator_recovers_frequency_and_damping() {
     let src = Cantilever::new(p.clone()).unwrap();
     let q: Vec<f64> = (0..p.frames).map(|k| src.coordinate(0, k)).collect();
     let n = 512;
-    let mut xf = spectrum::SegmentTransform::new(n);
-    let mut s = vec![0.0; n / 2 + 1];
-    for j in 0..spectrum::segment_count(q.len(), n) {
-        for (acc, z) in s.iter_mut().zip(xf.spectrum(&q[j * 256..j * 256 + n])) {
-            *acc += z.norm_sqr();
-        }
-    }
-    let one = vec![rustfft::num_complex::Complex::new(1.0, 0.0)];
-    let u = |_: usize| -> Option<&[rustfft::num_complex::Complex<f64>]> { Some(&one) };
+    let s = welch_power(&q, n);
+    let one = one_channel();
+    let u = |_: usize| -> Option<&[Complex64]> { Some(&one) };
     let pk = spectrum::find_peaks(&s, 2, n / 2 + 1, p.fps / n as f64, 10.0, 2);
     let fit = fdd::efdd(&s, None, &u, pk[0].line, n, p.fps);
     let z = fit.damping_ratio.unwrap();
@@ -115,15 +126,9 @@ fn damping_fit_spread_over_seeds() {
         let df = p.fps / n as f64;
         for (m, mode) in p.modes.iter().enumerate() {
             let q: Vec<f64> = (0..p.frames).map(|k| src.coordinate(m, k)).collect();
-            let mut xf = spectrum::SegmentTransform::new(n);
-            let mut s = vec![0.0; n / 2 + 1];
-            for j in 0..spectrum::segment_count(q.len(), n) {
-                for (acc, z) in s.iter_mut().zip(xf.spectrum(&q[j * n / 2..j * n / 2 + n])) {
-                    *acc += z.norm_sqr();
-                }
-            }
-            let one = vec![rustfft::num_complex::Complex::new(1.0, 0.0)];
-            let u = |_: usize| -> Option<&[rustfft::num_complex::Complex<f64>]> { Some(&one) };
+            let s = welch_power(&q, n);
+            let one = one_channel();
+            let u = |_: usize| -> Option<&[Complex64]> { Some(&one) };
             let l0 = (mode.frequency_hz / df).round() as usize;
             let peak = (l0 - 2..=l0 + 2)
                 .max_by(|&a, &b| s[a].total_cmp(&s[b]))

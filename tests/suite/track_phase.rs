@@ -128,6 +128,42 @@ fn real_beam_klt_and_phase_agree() {
     assert!(trac >= 0.95, "TRAC {trac}");
 }
 
+/// `arg(a · conj(b))`.
+fn arg(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[1] * b[0] - a[0] * b[1]).atan2(a[0] * b[0] + a[1] * b[1])
+}
+
+/// A phase wrapped into [−π, π].
+fn wrap(x: f64) -> f64 {
+    x - 2.0 * std::f64::consts::PI * (x / (2.0 * std::f64::consts::PI)).round()
+}
+
+/// Coefficient `i` of `v` in f64.
+fn c64(v: &[[f32; 2]], i: usize) -> [f64; 2] {
+    [v[i][0] as f64, v[i][1] as f64]
+}
+
+/// The two one-sided phase differences of `v` across pixel `o` (neighbours `plus` and
+/// `minus` along one axis), summed: twice the band's local phase slope there, rad per band px.
+fn slopes(v: &[[f32; 2]], o: usize, plus: usize, minus: usize) -> f64 {
+    let c = c64(v, o);
+    arg(c64(v, plus), c) + arg(c, c64(v, minus))
+}
+
+/// The normal equations' weight `|c_r| |c|`.
+fn weight(cr: [f64; 2], c: [f64; 2]) -> f64 {
+    ((cr[0] * cr[0] + cr[1] * cr[1]) * (c[0] * c[0] + c[1] * c[1])).sqrt()
+}
+
+/// Add one pixel's terms to the five sums `(Σ w gx², Σ w gx gy, Σ w gy², Σ w gx r, Σ w gy r)`.
+fn add_sums(acc: &mut [f64], w: f64, gx: f64, gy: f64, r: f64) {
+    acc[0] += w * gx * gx;
+    acc[1] += w * gx * gy;
+    acc[2] += w * gy * gy;
+    acc[3] += w * gx * r;
+    acc[4] += w * gy * r;
+}
+
 /// The tracker's GPU kernel against a CPU f64 twin of its sums: from the same coefficients
 /// (read back), the local frequency (mean of the one-sided phase differences of both frames),
 /// the weight |c_r||c| and the wrapped residual phase at an estimate, summed over the ROI of
@@ -159,11 +195,6 @@ fn phase_tracker_kernel_matches_cpu() {
         },
     )
     .unwrap();
-    let arg = |a: [f64; 2], b: [f64; 2]| {
-        // arg(a · conj(b))
-        (a[1] * b[0] - a[0] * b[1]).atan2(a[0] * b[0] + a[1] * b[1])
-    };
-    let wrap = |x: f64| x - 2.0 * std::f64::consts::PI * (x / (2.0 * std::f64::consts::PI)).round();
     let d = (0.3, -0.2);
     let shapes = tr.group_shapes();
     for (k, (sums, cur, re)) in tr
@@ -175,7 +206,6 @@ fn phase_tracker_kernel_matches_cpu() {
         let s = &shapes[k];
         let ([r0, r1, c0, c1], (sx, sy)) = tr.group_roi(k);
         let (hb, wb) = (s.height, s.width);
-        let c64 = |v: &[[f32; 2]], i: usize| [v[i][0] as f64, v[i][1] as f64];
         let mut want = [0.0f64; 5];
         for img in 0..s.count() {
             let base = img * hb * wb;
@@ -186,25 +216,11 @@ fn phase_tracker_kernel_matches_cpu() {
                     let (ip, im) = (at((i + 1) % hb, j), at((i + hb - 1) % hb, j));
                     let o = at(i, j);
                     let (cr, c) = (c64(&re, o), c64(&cur, o));
-                    let gx = 0.25
-                        * sx
-                        * (arg(c64(&re, jp), cr)
-                            + arg(cr, c64(&re, jm))
-                            + arg(c64(&cur, jp), c)
-                            + arg(c, c64(&cur, jm)));
-                    let gy = 0.25
-                        * sy
-                        * (arg(c64(&re, ip), cr)
-                            + arg(cr, c64(&re, im))
-                            + arg(c64(&cur, ip), c)
-                            + arg(c, c64(&cur, im)));
-                    let w = ((cr[0] * cr[0] + cr[1] * cr[1]) * (c[0] * c[0] + c[1] * c[1])).sqrt();
+                    let gx = 0.25 * sx * (slopes(&re, o, jp, jm) + slopes(&cur, o, jp, jm));
+                    let gy = 0.25 * sy * (slopes(&re, o, ip, im) + slopes(&cur, o, ip, im));
+                    let w = weight(cr, c);
                     let r = wrap(arg(c, cr) + gx * d.0 + gy * d.1);
-                    want[0] += w * gx * gx;
-                    want[1] += w * gx * gy;
-                    want[2] += w * gy * gy;
-                    want[3] += w * gx * r;
-                    want[4] += w * gy * r;
+                    add_sums(&mut want, w, gx, gy, r);
                 }
             }
         }
@@ -266,10 +282,6 @@ fn field_kernel_matches_cpu() {
         rx: 3.0,
         ry: 2.5,
     };
-    let arg =
-        |a: [f64; 2], b: [f64; 2]| (a[1] * b[0] - a[0] * b[1]).atan2(a[0] * b[0] + a[1] * b[1]);
-    let wrap = |x: f64| x - 2.0 * std::f64::consts::PI * (x / (2.0 * std::f64::consts::PI)).round();
-    let c64 = |v: &[[f32; 2]], i: usize| [v[i][0] as f64, v[i][1] as f64];
     for warped in [false, true] {
         let kernel = g.kernel_from(&kernel_source(warped)).unwrap();
         let bc = g.buffer_from("coef", &coef).unwrap();
@@ -325,28 +337,19 @@ fn field_kernel_matches_cpu() {
                     for j in j0..j1 {
                         let ci = (i as i64 + ni).rem_euclid(hb as i64) as usize;
                         let cj = (j as i64 + nj).rem_euclid(wb as i64) as usize;
-                        let cr = c64(&refc, at(i, j));
-                        let c = c64(&coef, at(ci, cj));
+                        let (o, oc) = (at(i, j), at(ci, cj));
+                        let (cr, c) = (c64(&refc, o), c64(&coef, oc));
                         let gx = 0.25
                             * sx
-                            * (arg(c64(&refc, at(i, j + 1)), cr)
-                                + arg(cr, c64(&refc, at(i, j + wb - 1)))
-                                + arg(c64(&coef, at(ci, cj + 1)), c)
-                                + arg(c, c64(&coef, at(ci, cj + wb - 1))));
+                            * (slopes(&refc, o, at(i, j + 1), at(i, j + wb - 1))
+                                + slopes(&coef, oc, at(ci, cj + 1), at(ci, cj + wb - 1)));
                         let gy = 0.25
                             * sy
-                            * (arg(c64(&refc, at(i + 1, j)), cr)
-                                + arg(cr, c64(&refc, at(i + hb - 1, j)))
-                                + arg(c64(&coef, at(ci + 1, cj)), c)
-                                + arg(c, c64(&coef, at(ci + hb - 1, cj))));
-                        let w =
-                            ((cr[0] * cr[0] + cr[1] * cr[1]) * (c[0] * c[0] + c[1] * c[1])).sqrt();
+                            * (slopes(&refc, o, at(i + 1, j), at(i + hb - 1, j))
+                                + slopes(&coef, oc, at(ci + 1, cj), at(ci + hb - 1, cj)));
+                        let w = weight(cr, c);
                         let r = wrap(arg(c, cr) + gx * rest.0 + gy * rest.1);
-                        acc[0] += w * gx * gx;
-                        acc[1] += w * gx * gy;
-                        acc[2] += w * gy * gy;
-                        acc[3] += w * gx * r;
-                        acc[4] += w * gy * r;
+                        add_sums(acc, w, gx, gy, r);
                         acc[5] += w;
                     }
                 }
