@@ -68,6 +68,8 @@ pub struct ModelReport {
     pub padded_grid: [usize; 2],
     /// The ideal filter keeps its coefficients between passes.
     pub coefficient_cache: bool,
+    /// Where the band hooks get the filters' gains (computed in the kernel or stored).
+    pub filters: crate::pyramid::gpu::FilterSource,
 }
 
 /// One stage of [`ModelReport`].
@@ -107,6 +109,7 @@ impl ModelReport {
             dataflows: plan.groups.iter().map(|g| g.dataflow).collect(),
             padded_grid: [plan.pad.padded_width, plan.pad.padded_height],
             coefficient_cache: plan.coefficient_cache,
+            filters: plan.filters,
         }
     }
 }
@@ -294,10 +297,14 @@ impl std::fmt::Display for ModelText<'_> {
         };
         write!(
             f,
-            "model: {:.3} GB per frame, {} dispatches, {:.1} MiB of device memory{pad}",
+            "model: {:.3} GB per frame, {} dispatches, {:.1} MiB of device memory{pad}, filters {}",
             plan.model.bytes_per_frame as f64 / 1e9,
             plan.model.dispatches_per_frame,
-            plan.memory.total as f64 / 1048576.0
+            plan.memory.total as f64 / 1048576.0,
+            match plan.filters {
+                crate::pyramid::gpu::FilterSource::Stored => "stored",
+                crate::pyramid::gpu::FilterSource::Computed => "computed in the kernel",
+            }
         )?;
         for s in &plan.model.stages {
             write!(

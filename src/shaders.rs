@@ -14,6 +14,8 @@ pub const COMPLEX: &str = include_str!("../shaders/common/complex.wgsl");
 pub const FFT_PARAMS: &str = include_str!("../shaders/common/fft_params.wgsl");
 /// Band layout in the full spectrum (`BandParams`, `band_row`, `band_col`).
 pub const BAND_INDEX: &str = include_str!("../shaders/pyramid/band_index.wgsl");
+/// A band filter's gain evaluated in the kernel (`GainParams`, `band_gain`, `gain_at`).
+pub const BAND_GAIN: &str = include_str!("../shaders/pyramid/band_gain.wgsl");
 /// Full-frame helpers around the pyramid (`FrameParams`, padding).
 pub const FRAME: &str = include_str!("../shaders/pyramid/frame.wgsl");
 /// The collapse's accumulate as its own kernel (where a transform cannot take it as a hook).

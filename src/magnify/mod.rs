@@ -357,6 +357,7 @@ impl Magnifier {
             params.keep_highpass,
             Some(&plan.pad),
             shapes.clone(),
+            plan.filters,
         )?;
         let layouts: Vec<_> = plan.groups.iter().map(|g| g.state_layout).collect();
         let phase = PhaseStage::new(

@@ -24,9 +24,9 @@ use crate::gpu::{AdapterClass, DeviceLimits, Traffic};
 use crate::phase::{self, Filter, PhaseSpec, StateLayout, StatePrecision};
 use crate::pyramid::filters::{Depth, FilterBank};
 use crate::pyramid::gpu::{
-    build_columns_spec, build_rows_spec, collapse_last_spec, columns_layout, level_shapes,
-    rows_layout, split_groups, BandSupport, Last, LevelShape, ACCUMULATE_TRAFFIC,
-    BAND_LOAD_TRAFFIC,
+    accumulate_traffic, band_load_traffic, build_columns_spec, build_rows_spec, collapse_last_spec,
+    columns_layout, level_shapes, rows_layout, split_groups, BandSupport, FilterSource, Last,
+    LevelShape,
 };
 use crate::pyramid::{PadMode, PadPlan, PyramidSpec};
 use crate::temporal::{ideal_kept_bins, Butterworth};
@@ -73,6 +73,9 @@ pub struct EngineConfig {
     pub no_fast_padding: bool,
     /// Never keep the ideal filter's coefficients between its passes (rebuild them instead).
     pub no_coefficient_cache: bool,
+    /// Where the band hooks get the filters' gains; `None`: computed in the kernel on GPUs,
+    /// read from memory on CPU adapters.
+    pub filters: Option<FilterSource>,
 }
 
 /// Bytes and dispatches one stage of a frame moves.
@@ -209,6 +212,8 @@ pub struct MagnifyPlan {
     /// The ideal filter's analysis keeps every frame's coefficients on the device and its
     /// synthesis collapses them without building the pyramid again.
     pub coefficient_cache: bool,
+    /// Where the build's band load and the collapse's accumulate get the filters' gains.
+    pub filters: FilterSource,
     /// Device memory.
     pub memory: MemoryEstimate,
     /// One frame of the streaming pass (the ideal filter's synthesis pass), all α.
@@ -497,6 +502,10 @@ impl MagnifyPlan {
             frame_ffts,
             coefficient_cache: coefficient_cache && ideal_passes.len() == 1,
             ideal_passes,
+            filters: config.filters.unwrap_or(match limits.class {
+                AdapterClass::Gpu => FilterSource::Computed,
+                AdapterClass::Cpu => FilterSource::Stored,
+            }),
             memory: MemoryEstimate::default(),
             model: TrafficModel::default(),
             analysis_model: TrafficModel::default(),
@@ -558,7 +567,13 @@ impl MagnifyPlan {
         let on = |g: usize| active.is_none_or(|a| a[g]);
         for (g, gp) in self.groups.iter().enumerate().filter(|(g, _)| on(*g)) {
             if !self.coefficient_cache {
-                m.add_plan(STAGE_BANDS, &gp.build_rows, BAND_LOAD_TRAFFIC, none, none);
+                m.add_plan(
+                    STAGE_BANDS,
+                    &gp.build_rows,
+                    band_load_traffic(self.filters),
+                    none,
+                    none,
+                );
             }
             if gp.dataflow != Dataflow::RoundTrip && !self.coefficient_cache {
                 m.add_plan(STAGE_BANDS, &gp.build_columns, none, none, none);
@@ -606,7 +621,7 @@ impl MagnifyPlan {
                 let store = if gp.accumulate_kernel {
                     none
                 } else {
-                    ACCUMULATE_TRAFFIC
+                    accumulate_traffic(self.filters)
                 };
                 m.add_plan(STAGE_COLLAPSE, &gp.collapse_last, none, store, none);
                 if gp.accumulate_kernel {
@@ -652,7 +667,13 @@ impl MagnifyPlan {
                 // The hook also writes the coefficient into the frame's cache slot.
                 acc.per_element.written += 8;
             }
-            m.add_plan(STAGE_BANDS, &gp.build_rows, BAND_LOAD_TRAFFIC, none, none);
+            m.add_plan(
+                STAGE_BANDS,
+                &gp.build_rows,
+                band_load_traffic(self.filters),
+                none,
+                none,
+            );
             if let Some(a) = &gp.analysis_columns {
                 m.add_plan(STAGE_BANDS, a, none, acc, none);
             }

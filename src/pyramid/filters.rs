@@ -269,6 +269,27 @@ pub struct BandFilter {
     pub orientation_angle: f64,
 }
 
+/// The constants of one level's radial profile ([`FilterBank::radial_constants`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RadialConstants {
+    /// Smooth cos⁶ windows (quarter-octave, smooth half-octave) rather than octave-type masks.
+    pub smooth: bool,
+    /// Octave-type: log2 of the level's outer boundary `b_l` (normalised radius).
+    pub log2_outer: f64,
+    /// Octave-type: log2 of the inner boundary `b_{l+1}`.
+    pub log2_inner: f64,
+    /// Octave-type: transition width, octaves.
+    pub t: f64,
+    /// Smooth: the pyramid height `ht`, octaves.
+    pub ht: f64,
+    /// Smooth: `π/2 + nπ/7` (n: levels), the warped radius's scale.
+    pub rho_scale: f64,
+    /// Smooth: the window's centre in the warped radius.
+    pub shift: f64,
+    /// `sqrt(c₆)`, the smooth windows' constant.
+    pub sqrt_c6: f64,
+}
+
 /// Low-pass residual filter (gain `lo`), on its own crop.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BandLowpass {
@@ -858,6 +879,27 @@ impl FilterBank {
             lowpass,
             bands,
         })
+    }
+
+    /// The constants of level `level`'s radial profile, for evaluating it where it is used
+    /// (the GPU's computed filters, `shaders/pyramid/band_gain.wgsl`).
+    pub fn radial_constants(&self, level: usize) -> RadialConstants {
+        let r = Radial::new(self.kind, self.octaves);
+        let (_, t) = r.step_t();
+        RadialConstants {
+            smooth: self.kind.is_smooth(),
+            log2_outer: r.boundary(level).log2(),
+            log2_inner: r.boundary(level + 1).log2(),
+            t,
+            ht: self.octaves as f64,
+            rho_scale: PI / 2.0 + r.levels as f64 * PI / 7.0,
+            shift: if self.kind.is_smooth() {
+                r.shift(level)
+            } else {
+                0.0
+            },
+            sqrt_c6: c6().sqrt(),
+        }
     }
 
     /// Band of (level, orientation).

@@ -88,6 +88,133 @@ impl FrameParams {
     }
 }
 
+/// Where the build's band load and the collapse's accumulate get each band filter's gain.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+pub enum FilterSource {
+    /// Read from a buffer of the bank's gains (4 bytes per element; CPU adapters).
+    #[default]
+    Stored,
+    /// Evaluated in the kernel from the level's constants (`shaders/pyramid/band_gain.wgsl`:
+    /// a log2, a sine or cosine and K - 1 multiplications per element; no filter read; GPUs).
+    Computed,
+}
+
+/// Orientations a group's [`GainParams`] holds (the most [`crate::pyramid::PyramidSpec`]
+/// allows).
+pub const GAIN_MAX_BANDS: usize = 16;
+
+/// Host twin of WGSL `GainParams` (`shaders/pyramid/band_gain.wgsl`): one band group's filter
+/// constants for [`FilterSource::Computed`].
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+pub struct GainParams {
+    /// 0: octave-type radial masks; 1: smooth cos⁶ windows.
+    pub windowed: u32,
+    /// `K - 1`, the angular factor's power.
+    pub power: u32,
+    /// Signed row frequency forced to zero (smooth banks, even height: `-H/2`), else `i32::MIN`.
+    pub edge_y: i32,
+    /// Signed column frequency forced to zero (as `edge_y`, for the width).
+    pub edge_x: i32,
+    /// `H / 2` (the normalised frequency's scale).
+    pub half_h: f32,
+    /// `W / 2`.
+    pub half_w: f32,
+    /// `sqrt(c_K)`.
+    pub sqrt_c: f32,
+    /// log2 of the outer boundary `b_l`.
+    pub log2_outer: f32,
+    /// log2 of the inner boundary `b_{l+1}`.
+    pub log2_inner: f32,
+    /// Transition width `t`, octaves.
+    pub t: f32,
+    /// `π / (2t)`.
+    pub half_pi_over_t: f32,
+    /// Smooth banks: `ht`.
+    pub ht: f32,
+    /// Smooth banks: `π/2 + nπ/7`.
+    pub rho_scale: f32,
+    /// Smooth banks: the window's centre.
+    pub shift: f32,
+    /// `sqrt(c₆)`.
+    pub sqrt_c6: f32,
+    /// Padding.
+    pub pad0: u32,
+    /// `(cos θ, sin θ, 0, 0)` of the group's bands in storage order.
+    pub orient: [[f32; 4]; GAIN_MAX_BANDS],
+}
+
+impl GainParams {
+    /// The constants of band group `shape` of `bank`.
+    pub fn for_group(bank: &FilterBank, shape: &LevelShape) -> GainParams {
+        assert!(
+            shape.count() <= GAIN_MAX_BANDS,
+            "at most 16 bands per group"
+        );
+        let rc = bank.radial_constants(shape.level);
+        let edge = |n: usize| {
+            if rc.smooth && n.is_multiple_of(2) {
+                -((n / 2) as i32)
+            } else {
+                i32::MIN
+            }
+        };
+        let mut orient = [[0.0f32; 4]; GAIN_MAX_BANDS];
+        for (o, &b) in orient.iter_mut().zip(&shape.bands) {
+            let th = bank.bands[b].orientation_angle;
+            *o = [th.cos() as f32, th.sin() as f32, 0.0, 0.0];
+        }
+        GainParams {
+            windowed: rc.smooth as u32,
+            power: (bank.orientations - 1) as u32,
+            edge_y: edge(bank.height),
+            edge_x: edge(bank.width),
+            half_h: (bank.height as f64 / 2.0) as f32,
+            half_w: (bank.width as f64 / 2.0) as f32,
+            sqrt_c: super::filters::angular_constant(bank.orientations).sqrt() as f32,
+            log2_outer: rc.log2_outer as f32,
+            log2_inner: rc.log2_inner as f32,
+            t: rc.t as f32,
+            half_pi_over_t: (std::f64::consts::PI / (2.0 * rc.t)) as f32,
+            ht: rc.ht as f32,
+            rho_scale: rc.rho_scale as f32,
+            shift: rc.shift as f32,
+            sqrt_c6: rc.sqrt_c6 as f32,
+            pad0: 0,
+            orient,
+        }
+    }
+}
+
+/// The functions a band hook reads gains through (`filt_at(e)`, `filt2_at(e)` for elements
+/// e and e + 1) and the binding behind them.
+fn filter_access(src: FilterSource, pair: bool) -> (String, BindingDecl) {
+    match src {
+        FilterSource::Stored if pair => (
+            "fn filt2_at(e: u32) -> vec2<f32> {\n    return pyr_filt2[e >> 1u];\n}\n".into(),
+            BindingDecl::new("pyr_filt2", "array<vec2<f32>>", Access::Read),
+        ),
+        FilterSource::Stored => (
+            "fn filt_at(e: u32) -> f32 {\n    return pyr_filt[e];\n}\n".into(),
+            BindingDecl::new("pyr_filt", "array<f32>", Access::Read),
+        ),
+        FilterSource::Computed => {
+            let mut f = String::from(shaders::BAND_GAIN);
+            f.push_str(if pair {
+                "fn filt2_at(e: u32) -> vec2<f32> {\n    return vec2<f32>(gain_at(pyr_bp, e), gain_at(pyr_bp, e + 1u));\n}\n"
+            } else {
+                "fn filt_at(e: u32) -> f32 {\n    return gain_at(pyr_bp, e);\n}\n"
+            });
+            (
+                f,
+                BindingDecl::new("pyr_gain", "GainParams", Access::Uniform),
+            )
+        }
+    }
+}
+
 /// A group of bands stored and transformed together on the GPU: bands of one level whose
 /// crops have the same size (most levels are one group; oriented crops can differ in shape,
 /// and a group too large for one storage binding is split into slices of its bands).
@@ -329,7 +456,37 @@ pub fn collapse_last_spec(
     }
 }
 
-/// Bytes per call of the band load hook: spectrum (8) and filter (4).
+/// Bytes per call of the band load hook: spectrum (8) and filter (4, where stored).
+pub fn band_load_traffic(src: FilterSource) -> HookTraffic {
+    HookTraffic {
+        per_element: Traffic {
+            read: 8 + filter_bytes(src),
+            written: 0,
+        },
+        ..BAND_LOAD_TRAFFIC
+    }
+}
+
+/// Bytes of the accumulate hook: filter per term (4, where stored), accumulator read and
+/// written per sum.
+pub fn accumulate_traffic(src: FilterSource) -> HookTraffic {
+    HookTraffic {
+        per_term: Traffic {
+            read: filter_bytes(src),
+            written: 0,
+        },
+        ..ACCUMULATE_TRAFFIC
+    }
+}
+
+fn filter_bytes(src: FilterSource) -> u64 {
+    match src {
+        FilterSource::Stored => 4,
+        FilterSource::Computed => 0,
+    }
+}
+
+/// Bytes per call of the band load hook with stored filters: spectrum (8) and filter (4).
 pub const BAND_LOAD_TRAFFIC: HookTraffic = HookTraffic {
     per_element: Traffic {
         read: 12,
@@ -345,7 +502,8 @@ pub const BAND_LOAD_TRAFFIC: HookTraffic = HookTraffic {
     },
 };
 
-/// Bytes of the accumulate hook: filter per term (4), accumulator read and written per sum.
+/// Bytes of the accumulate hook with stored filters: filter per term (4), accumulator read and
+/// written per sum.
 pub const ACCUMULATE_TRAFFIC: HookTraffic = HookTraffic {
     per_element: Traffic {
         read: 0,
@@ -361,10 +519,12 @@ pub const ACCUMULATE_TRAFFIC: HookTraffic = HookTraffic {
     },
 };
 
-/// The band load hook's code (one- or two-element form).
-pub fn band_load_code(pair: bool) -> HookCode {
+/// The band load hook's code (one- or two-element form) with gains from `src`.
+pub fn band_load_code(pair: bool, src: FilterSource) -> HookCode {
     let mut functions = String::from(shaders::BAND_INDEX);
-    let bindings = if pair {
+    let (access, filt_binding) = filter_access(src, pair);
+    functions.push_str(&access);
+    let mut bindings = if pair {
         functions.push_str(
             "
 // Elements e and e + 1 (e even) of the band storage: crop columns ia and ib = ia + 1 of band
@@ -373,7 +533,7 @@ pub fn band_load_code(pair: bool) -> HookCode {
 // positive to negative frequencies) as two vec2.
 fn hook_load2(e: u32, qa: u32, ia: u32, qb: u32, ib: u32) -> vec4<f32> {
     let row_off = band_row(pyr_bp, divmod_small(qa, pyr_bp.hb, pyr_bp.inv_hb).y) * pyr_bp.full_w;
-    let f = pyr_filt2[e >> 1u];
+    let f = filt2_at(e);
     var v = vec4<f32>(0.0, 0.0, 0.0, 0.0);
     if (any(f != vec2<f32>(0.0, 0.0))) {
         let ca = row_off + band_col(pyr_bp, ia);
@@ -391,7 +551,6 @@ fn hook_load2(e: u32, qa: u32, ia: u32, qb: u32, ib: u32) -> vec4<f32> {
 ",
         );
         vec![
-            BindingDecl::new("pyr_filt2", "array<vec2<f32>>", Access::Read),
             BindingDecl::new("pyr_bp", "BandParams", Access::Uniform),
             BindingDecl::new("pyr_spectrum4", "array<vec4<f32>>", Access::Read),
             BindingDecl::new("pyr_spectrum", "array<vec2<f32>>", Access::Read),
@@ -403,7 +562,7 @@ fn hook_load2(e: u32, qa: u32, ia: u32, qb: u32, ib: u32) -> vec4<f32> {
 // the filter is zero (half the crop: bands are one-sided) the spectrum is not read.
 fn hook_load(e: u32, q: u32, i: u32) -> vec2<f32> {
     let row_off = band_row(pyr_bp, divmod_small(q, pyr_bp.hb, pyr_bp.inv_hb).y) * pyr_bp.full_w;
-    let f = pyr_filt[e];
+    let f = filt_at(e);
     var v = vec2<f32>(0.0, 0.0);
     if (f != 0.0) {
         v = pyr_spectrum[row_off + band_col(pyr_bp, i)] * f;
@@ -413,13 +572,13 @@ fn hook_load(e: u32, q: u32, i: u32) -> vec2<f32> {
 ",
         );
         vec![
-            BindingDecl::new("pyr_filt", "array<f32>", Access::Read),
             BindingDecl::new("pyr_bp", "BandParams", Access::Uniform),
             BindingDecl::new("pyr_spectrum", "array<vec2<f32>>", Access::Read),
         ]
     };
+    bindings.insert(0, filt_binding);
     HookCode {
-        label: "band-load".into(),
+        label: hook_label("band-load", src),
         functions,
         bindings,
     }
@@ -427,15 +586,17 @@ fn hook_load(e: u32, q: u32, i: u32) -> vec2<f32> {
 
 /// The accumulate hook's code: `2 · filter · band` of every band of the group summed into the
 /// spectrum at the crop element's place; the last transform runs over `last`.
-pub fn accumulate_code(last: Last, pair: bool) -> HookCode {
+pub fn accumulate_code(last: Last, pair: bool, src: FilterSource) -> HookCode {
     let mut functions = String::from(shaders::BAND_INDEX);
+    let (access, filt_binding) = filter_access(src, pair);
+    functions.push_str(&access);
     let pos = match last {
         // q: crop column, i: crop row.
         Last::Columns => "band_row(pyr_bp, i) * pyr_bp.full_w + band_col(pyr_bp, q)",
         // q: crop row, i: crop column.
         Last::Rows => "band_row(pyr_bp, q) * pyr_bp.full_w + band_col(pyr_bp, i)",
     };
-    let bindings = if pair {
+    let mut bindings = if pair {
         assert_eq!(
             last,
             Last::Columns,
@@ -444,7 +605,7 @@ pub fn accumulate_code(last: Last, pair: bool) -> HookCode {
         functions.push_str(
             "
 fn hook_term2(g: u32, e: u32, qa: u32, ia: u32, qb: u32, ib: u32, v: vec4<f32>) -> vec4<f32> {
-    return (2.0 * pyr_filt2[e >> 1u].xxyy) * v;
+    return (2.0 * filt2_at(e).xxyy) * v;
 }
 
 // Add v to the complex at spectrum element f (one half of a vec4).
@@ -473,7 +634,6 @@ fn hook_store_sum2(qa: u32, ia: u32, qb: u32, ib: u32, s: vec4<f32>) {
 ",
         );
         vec![
-            BindingDecl::new("pyr_filt2", "array<vec2<f32>>", Access::Read),
             BindingDecl::new("pyr_bp", "BandParams", Access::Uniform),
             BindingDecl::new("pyr_acc4", "array<vec4<f32>>", Access::ReadWrite),
         ]
@@ -481,7 +641,7 @@ fn hook_store_sum2(qa: u32, ia: u32, qb: u32, ib: u32, s: vec4<f32>) {
         functions.push_str(&format!(
             "
 fn hook_term(g: u32, e: u32, q: u32, i: u32, v: vec2<f32>) -> vec2<f32> {{
-    return (2.0 * pyr_filt[e]) * v;
+    return (2.0 * filt_at(e)) * v;
 }}
 
 // Outside every band's support the sum is exactly zero and the accumulator is left alone.
@@ -494,15 +654,22 @@ fn hook_store_sum(q: u32, i: u32, s: vec2<f32>) {{
 "
         ));
         vec![
-            BindingDecl::new("pyr_filt", "array<f32>", Access::Read),
             BindingDecl::new("pyr_bp", "BandParams", Access::Uniform),
             BindingDecl::new("pyr_acc", "array<vec2<f32>>", Access::ReadWrite),
         ]
     };
+    bindings.insert(0, filt_binding);
     HookCode {
-        label: format!("accumulate-{last:?}").to_lowercase(),
+        label: hook_label(&format!("accumulate-{last:?}").to_lowercase(), src),
         functions,
         bindings,
+    }
+}
+
+fn hook_label(name: &str, src: FilterSource) -> String {
+    match src {
+        FilterSource::Stored => name.into(),
+        FilterSource::Computed => format!("{name}-computed"),
     }
 }
 
@@ -510,6 +677,7 @@ fn hook_store_sum(q: u32, i: u32, s: vec2<f32>) {{
 struct Group {
     shape: LevelShape,
     filt: GpuBuffer,
+    gain: GpuBuffer,
     params: GpuBuffer,
     support: BandSupport,
     /// Band coefficients of the last plain build.
@@ -534,6 +702,7 @@ struct FrameStep {
 pub struct GpuPyramid {
     height: usize,
     width: usize,
+    filters: FilterSource,
     plan: PadPlan,
     groups: Vec<Group>,
     frame_in: GpuBuffer,
@@ -669,10 +838,19 @@ impl GpuPyramid {
         keep_highpass: bool,
         plan: Option<&PadPlan>,
     ) -> Result<GpuPyramid> {
-        Self::with_groups(gpu, fft, bank, keep_highpass, plan, level_shapes(bank))
+        Self::with_groups(
+            gpu,
+            fft,
+            bank,
+            keep_highpass,
+            plan,
+            level_shapes(bank),
+            FilterSource::Stored,
+        )
     }
 
-    /// [`GpuPyramid::new`] with the caller's band groups (slices of [`level_shapes`]).
+    /// [`GpuPyramid::new`] with the caller's band groups (slices of [`level_shapes`]), the
+    /// band hooks taking their gains from `filters`.
     pub fn with_groups(
         gpu: &Gpu,
         fft: &FftEngine,
@@ -680,6 +858,7 @@ impl GpuPyramid {
         keep_highpass: bool,
         plan: Option<&PadPlan>,
         shapes: Vec<LevelShape>,
+        filters: FilterSource,
     ) -> Result<GpuPyramid> {
         let (h, w) = (bank.height, bank.width);
         let plan = plan
@@ -779,6 +958,10 @@ impl GpuPyramid {
             let filt = group_filters(bank, &shape);
             let support = BandSupport::from_filters(&filt, k, hb, wb);
             let filt = gpu.buffer_from("band filters", &filt)?;
+            let gain = gpu.buffer_from(
+                "band gain constants",
+                &[GainParams::for_group(bank, &shape)],
+            )?;
             let coef = gpu.buffer("band coefficients", (k * area * 8) as u64)?;
             let rows = gpu.buffer("band rows (dead rows zero)", (k * area * 8) as u64)?;
             let work = gpu.buffer("processed bands", (k * area * 8) as u64)?;
@@ -796,7 +979,7 @@ impl GpuPyramid {
                     ..Default::default()
                 }],
             )?;
-            let load_hook = band_load_hook_for(&filt, &params, &spectrum);
+            let load_hook = band_load_hook_for(&filt, &gain, &params, &spectrum, filters);
             let rows_plan = fft.plan(gpu, build_rows_spec(&shape, &support, w))?;
             let build_rows = fft.bind_plan(
                 gpu,
@@ -820,6 +1003,7 @@ impl GpuPyramid {
             groups.push(Group {
                 shape,
                 filt,
+                gain,
                 params,
                 support,
                 coef,
@@ -832,6 +1016,7 @@ impl GpuPyramid {
         Ok(GpuPyramid {
             height: plan.height,
             width: plan.width,
+            filters,
             plan,
             groups,
             frame_in,
@@ -913,7 +1098,12 @@ impl GpuPyramid {
     /// (module docs).
     pub fn band_load_hook(&self, g: usize) -> Hook<'_> {
         let gr = &self.groups[g];
-        band_load_hook_for(&gr.filt, &gr.params, &self.spectrum)
+        band_load_hook_for(&gr.filt, &gr.gain, &gr.params, &self.spectrum, self.filters)
+    }
+
+    /// Where the band hooks get their gains.
+    pub fn filter_source(&self) -> FilterSource {
+        self.filters
     }
 
     /// The accumulate hook of group `g` for a collapse whose last transform runs over `last`.
@@ -921,16 +1111,17 @@ impl GpuPyramid {
         let gr = &self.groups[g];
         let pair = last == Last::Columns && pair_hooks(self.plan.padded_width);
         Hook {
-            single: accumulate_code(last, false),
-            pair: pair.then(|| accumulate_code(last, true)),
+            single: accumulate_code(last, false, self.filters),
+            pair: pair.then(|| accumulate_code(last, true, self.filters)),
             buffers: vec![
                 ("pyr_filt".into(), (&gr.filt).into()),
                 ("pyr_filt2".into(), (&gr.filt).into()),
+                ("pyr_gain".into(), (&gr.gain).into()),
                 ("pyr_bp".into(), (&gr.params).into()),
                 ("pyr_acc".into(), (&self.acc).into()),
                 ("pyr_acc4".into(), (&self.acc).into()),
             ],
-            traffic: ACCUMULATE_TRAFFIC,
+            traffic: accumulate_traffic(self.filters),
         }
     }
 
@@ -1031,19 +1222,22 @@ impl GpuPyramid {
 
 fn band_load_hook_for<'a>(
     filt: &'a GpuBuffer,
+    gain: &'a GpuBuffer,
     params: &'a GpuBuffer,
     spectrum: &'a GpuBuffer,
+    src: FilterSource,
 ) -> Hook<'a> {
     Hook {
-        single: band_load_code(false),
-        pair: Some(band_load_code(true)),
+        single: band_load_code(false, src),
+        pair: Some(band_load_code(true, src)),
         buffers: vec![
             ("pyr_filt".into(), filt.into()),
             ("pyr_filt2".into(), filt.into()),
+            ("pyr_gain".into(), gain.into()),
             ("pyr_bp".into(), params.into()),
             ("pyr_spectrum".into(), spectrum.into()),
             ("pyr_spectrum4".into(), spectrum.into()),
         ],
-        traffic: BAND_LOAD_TRAFFIC,
+        traffic: band_load_traffic(src),
     }
 }

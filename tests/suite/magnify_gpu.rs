@@ -9,6 +9,7 @@ use crate::common::gpu;
 use phasemag::fft::{Execution, FftConfig, FftEngine};
 use phasemag::gpu::AdapterClass;
 use phasemag::magnify::{Dataflow, EngineConfig, Magnifier, MagnifyParams, Temporal};
+use phasemag::pyramid::gpu::FilterSource;
 use phasemag::pyramid::{FilterBank, Pyramid, PyramidSpec};
 use phasemag::temporal::Butterworth;
 use std::f64::consts::PI;
@@ -62,9 +63,11 @@ fn engine(exec: Execution) -> Engine {
         },
         Execution::Workgroup => Engine {
             fft: FftEngine::with_config(FftConfig::for_class(AdapterClass::Gpu)),
+            // As on GPUs: the round trip, and the band hooks computing the filters' gains.
             config: EngineConfig {
                 dataflow: Some(Dataflow::RoundTrip),
                 no_fast_padding: true,
+                filters: Some(FilterSource::Computed),
                 ..Default::default()
             },
         },
@@ -440,6 +443,24 @@ fn fused_and_separate_dispatches_agree() {
             eprintln!("{name} {exec:?}: fused vs separate worst-frame PSNR {worst:.1} dB");
             assert!(worst >= 100.0, "{name} {exec:?}: {worst:.1} dB");
         }
+    }
+    // The filters' gains computed in the kernel (the GPU plan's choice) against read from
+    // memory, in the round trip.
+    for (name, p) in &cases[..3] {
+        let a = run(&engine(Execution::Workgroup), p);
+        let mut stored = engine(Execution::Workgroup);
+        stored.config.filters = Some(FilterSource::Stored);
+        let b = run(&stored, p);
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| {
+                let y: Vec<f64> = y.iter().map(|&v| v as f64).collect();
+                psnr(x, &y)
+            })
+            .fold(f64::INFINITY, f64::min);
+        eprintln!("{name}: computed vs stored filters worst-frame PSNR {worst:.1} dB");
+        assert!(worst >= 100.0, "{name}: computed vs stored {worst:.1} dB");
     }
 }
 

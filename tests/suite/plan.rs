@@ -6,6 +6,7 @@ use phasemag::gpu::{AdapterClass, DeviceLimits};
 use phasemag::magnify::{
     Dataflow, EngineConfig, Magnifier, MagnifyParams, MagnifyPlan, StatePrecision, Temporal,
 };
+use phasemag::pyramid::gpu::FilterSource;
 use phasemag::pyramid::{Depth, Pyramid, PyramidSpec};
 
 fn params(temporal: Temporal) -> MagnifyParams {
@@ -46,6 +47,10 @@ fn gpu_plan_meets_the_traffic_target() {
         dataflow: Some(Dataflow::Separate),
         ..Default::default()
     };
+    let stored = EngineConfig {
+        filters: Some(FilterSource::Stored),
+        ..Default::default()
+    };
     let p = params(BW2);
     let mut f16 = p.clone();
     f16.state_precision = StatePrecision::F16;
@@ -60,6 +65,14 @@ fn gpu_plan_meets_the_traffic_target() {
                 plan(h, w, &f16, &gpu, &EngineConfig::default()),
             ),
             ("GPU separate dispatches", plan(h, w, &p, &gpu, &sep)),
+            (
+                "GPU round trip, stored filters",
+                plan(h, w, &p, &gpu, &stored),
+            ),
+            (
+                "GPU round trip, f16 state, stored filters",
+                plan(h, w, &f16, &gpu, &stored),
+            ),
             (
                 "CPU fused passes",
                 plan(h, w, &p, &cpu, &EngineConfig::default()),
@@ -105,9 +118,14 @@ fn gpu_plan_meets_the_traffic_target() {
                 .groups
                 .iter()
                 .all(|g| g.dataflow == Dataflow::RoundTrip));
-            // The round trip moves less than the separate dispatches, f16 less than f32.
+            // The round trip moves less than the separate dispatches, f16 less than f32, and
+            // computing the filters' gains less than reading them (the GPU plan's default).
             assert!(m.bytes_per_frame < rows[2].1.model.bytes_per_frame);
             assert!(rows[1].1.model.bytes_per_frame < m.bytes_per_frame);
+            assert_eq!(rows[0].1.filters, FilterSource::Computed);
+            assert_eq!(rows[6].1.filters, FilterSource::Stored);
+            assert!(m.bytes_per_frame < rows[3].1.model.bytes_per_frame);
+            assert!(rows[1].1.model.bytes_per_frame < rows[4].1.model.bytes_per_frame);
         }
     }
 }
@@ -172,9 +190,15 @@ fn model_equals_encoded_frame() {
     };
     let cpu = FftEngine::with_config(FftConfig::for_class(AdapterClass::Cpu));
     let wg = FftEngine::with_config(FftConfig::for_class(AdapterClass::Gpu));
+    // As on GPUs: the round trip, the filters' gains computed in the kernel.
     let rt = EngineConfig {
         dataflow: Some(Dataflow::RoundTrip),
+        filters: Some(FilterSource::Computed),
         ..Default::default()
+    };
+    let rt_stored = EngineConfig {
+        filters: Some(FilterSource::Stored),
+        ..rt
     };
     let raw = EngineConfig {
         no_fast_padding: true,
@@ -208,6 +232,13 @@ fn model_equals_encoded_frame() {
             (64, 96),
         ),
         ("gpu round trip", &wg, rt, params(BW2), (64, 96)),
+        (
+            "gpu round trip stored filters",
+            &wg,
+            rt_stored,
+            params(BW2),
+            (64, 96),
+        ),
         (
             "gpu round trip ideal",
             &wg,

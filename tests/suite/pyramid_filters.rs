@@ -310,3 +310,111 @@ mod props {
         }
     }
 }
+
+/// The GPU's computed filters (`FilterSource::Computed`, shaders/pyramid/band_gain.wgsl: the
+/// gain evaluated in the kernel from the level's constants) against the f64 design of every
+/// band of every bank, sizes odd and even (the smooth banks' even edge), orientations 2, 4 and
+/// 8. The gain is at most ≈ 1.3; the f32 evaluation stays within 1e-5 of it, and where the
+/// f64 design is zero it is zero or below 1e-5.
+#[test]
+fn computed_gains_match_the_f64_bank() {
+    use phasemag::gpu::{Access, Batch};
+    use phasemag::pyramid::gpu::{level_shapes, BandParams, GainParams};
+    use phasemag::shaders::{self, compose};
+    let Some(gpu) = crate::common::gpu() else {
+        return;
+    };
+    let src = compose(
+        &[],
+        &[
+            shaders::BAND_INDEX,
+            shaders::BAND_GAIN,
+            "@group(0) @binding(0) var<uniform> pyr_gain: GainParams;
+             @group(0) @binding(1) var<uniform> pyr_bp: BandParams;
+             @group(0) @binding(2) var<storage, read_write> out: array<f32>;
+             @compute @workgroup_size(64)
+             fn main(@builtin(global_invocation_id) g: vec3<u32>) {
+                 let e = g.x + g.y * 64u * 1024u;
+                 if (e < arrayLength(&out)) { out[e] = gain_at(pyr_bp, e); }
+             }",
+        ],
+    );
+    let k = gpu
+        .kernel(
+            "band gain test",
+            &src,
+            &[Access::Uniform, Access::Uniform, Access::ReadWrite],
+        )
+        .unwrap();
+    let mut worst = 0.0f64;
+    let mut checked = 0usize;
+    for &(h, w) in &[(64usize, 64usize), (97, 131), (96, 160), (500, 1000)] {
+        for kind in ALL {
+            for (kk, depth) in [
+                (None, Depth::Reference),
+                (Some(2), Depth::Max),
+                (Some(5), Depth::Auto),
+            ] {
+                let Ok(bank) = FilterBank::new(h, w, &spec(kind, kk, depth)) else {
+                    continue;
+                };
+                for shape in level_shapes(&bank) {
+                    let (hb, wb) = (shape.height, shape.width);
+                    let n = shape.coefficients();
+                    let gp = gpu
+                        .buffer_from("gain", &[GainParams::for_group(&bank, &shape)])
+                        .unwrap();
+                    let bp = gpu
+                        .buffer_from(
+                            "bp",
+                            &[BandParams {
+                                full_h: h as u32,
+                                full_w: w as u32,
+                                hb: hb as u32,
+                                wb: wb as u32,
+                                k: shape.count() as u32,
+                                ..Default::default()
+                            }],
+                        )
+                        .unwrap();
+                    let ob = gpu.buffer("out", (n * 4) as u64).unwrap();
+                    let b = gpu
+                        .bind(&k, [(&gp).into(), (&bp).into(), (&ob).into()])
+                        .unwrap();
+                    let groups = (n as u32).div_ceil(64);
+                    let mut batch = Batch::new();
+                    batch.dispatch(&k, &b, [1024, groups.div_ceil(1024), 1]);
+                    gpu.submit(&batch);
+                    let got: Vec<f32> = gpu.read(&ob, 0, n).unwrap();
+                    // The f64 design, in the band storage's (FFT) order.
+                    for (s, &bi) in shape.bands.iter().enumerate() {
+                        let band = &bank.bands[bi];
+                        let c = &band.crop;
+                        for i in 0..hb {
+                            for j in 0..wb {
+                                // Crop element (i, j) in FFT order is centred element
+                                // ((i + hb/2) mod hb, (j + wb/2) mod wb).
+                                let ci = (i + hb / 2) % hb;
+                                let cj = (j + wb / 2) % wb;
+                                let want = band.filter[ci * c.width + cj];
+                                let g = got[s * hb * wb + i * wb + j] as f64;
+                                let d = (g - want).abs();
+                                assert!(
+                                    d <= 1e-5,
+                                    "{h}×{w} {kind:?} K={:?} level {} k {}: ({i}, {j}) \
+                                     computed {g} against {want}",
+                                    kk,
+                                    band.level,
+                                    band.orientation
+                                );
+                                worst = worst.max(d);
+                                checked += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("computed gains: {checked} elements, worst |error| {worst:.2e}");
+}

@@ -11,7 +11,7 @@ use phasemag::fft::wgsl::{bluestein_kernel, pass_kernel, workgroup_kernel, HookC
 use phasemag::fft::{LoadSpec, Skip, StoreSpec, TransformPlan, TransformSpec};
 use phasemag::gpu::{AdapterClass, DeviceLimits, KernelSource};
 use phasemag::phase::{Filter, PhaseOp, PhaseSpec, Source, StateLayout, StatePrecision};
-use phasemag::pyramid::gpu::{accumulate_code, band_load_code, Last};
+use phasemag::pyramid::gpu::{accumulate_code, band_load_code, FilterSource, Last};
 use phasemag::shaders::{check_bindings, validate};
 
 fn check(src: &KernelSource) {
@@ -56,7 +56,10 @@ fn phase_specs() -> Vec<PhaseSpec> {
 
 /// Load hooks: the band load and every phase load, both forms.
 fn loads(pair: bool) -> Vec<HookCode> {
-    let mut v = vec![band_load_code(pair)];
+    let mut v = vec![
+        band_load_code(pair, FilterSource::Stored),
+        band_load_code(pair, FilterSource::Computed),
+    ];
     for spec in phase_specs() {
         for source in [Source::Filter, Source::Stored] {
             for attenuate in [false, true] {
@@ -77,14 +80,16 @@ fn stores(pair: bool) -> Vec<HookCode> {
 }
 
 fn reduces(pair: bool) -> Vec<HookCode> {
-    if pair {
-        vec![accumulate_code(Last::Columns, true)]
-    } else {
-        vec![
-            accumulate_code(Last::Columns, false),
-            accumulate_code(Last::Rows, false),
-        ]
+    let mut v = Vec::new();
+    for src in [FilterSource::Stored, FilterSource::Computed] {
+        if pair {
+            v.push(accumulate_code(Last::Columns, true, src));
+        } else {
+            v.push(accumulate_code(Last::Columns, false, src));
+            v.push(accumulate_code(Last::Rows, false, src));
+        }
     }
+    v
 }
 
 fn betweens() -> Vec<HookCode> {
@@ -322,7 +327,8 @@ fn workgroup_and_bluestein_kernels_check() {
 fn check_wg(w: &WorkgroupPlan, rows: bool) {
     let l = (w.src == Src::Hook).then(|| {
         if rows {
-            band_load_code(false)
+            // Workgroup transforms run on GPUs, whose plan computes the gains.
+            band_load_code(false, FilterSource::Computed)
         } else {
             butterworth(StateLayout::Interleaved, StatePrecision::F32).fused_load_code(
                 Source::Filter,
@@ -334,7 +340,7 @@ fn check_wg(w: &WorkgroupPlan, rows: bool) {
     let b = w.round_trip.then(|| betweens().remove(0));
     let st = match w.dst {
         Dst::Hook => Some(stores(false).remove(0)),
-        Dst::Reduce => Some(accumulate_code(Last::Rows, false)),
+        Dst::Reduce => Some(accumulate_code(Last::Rows, false, FilterSource::Computed)),
         _ => None,
     };
     check(&workgroup_kernel(w, l.as_ref(), b.as_ref(), st.as_ref()));
@@ -476,6 +482,33 @@ fn host_structs_match_wgsl() {
             sh::AMPLIFY
         ),
         [alpha, pad0, pad1, pad2]
+    );
+    layout_matches!(
+        phasemag::pyramid::gpu::GainParams,
+        format!(
+            "{}{}@group(0) @binding(0) var<uniform> pyr_gain: GainParams;\n",
+            sh::BAND_INDEX,
+            sh::BAND_GAIN
+        ),
+        [
+            windowed,
+            power,
+            edge_y,
+            edge_x,
+            half_h,
+            half_w,
+            sqrt_c,
+            log2_outer,
+            log2_inner,
+            t,
+            half_pi_over_t,
+            ht,
+            rho_scale,
+            shift,
+            sqrt_c6,
+            pad0,
+            orient
+        ]
     );
     layout_matches!(
         BlurParams,

@@ -147,6 +147,11 @@ pub struct EngineArgs {
     /// coefficients from the first (default: keep them where they fit --max-state-mib).
     #[arg(long)]
     pub no_coefficient_cache: bool,
+    /// Where the band load and the collapse's accumulate get the filters' gains: computed in
+    /// the kernel (default on GPUs; no filter read, 4 bytes less per element) or stored
+    /// (default on CPU adapters).
+    #[arg(long, value_enum)]
+    pub filters: Option<phasemag::pyramid::gpu::FilterSource>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -767,6 +772,7 @@ impl EngineArgs {
             dataflow: self.dataflow,
             no_fast_padding: self.no_fast_padding,
             no_coefficient_cache: self.no_coefficient_cache,
+            filters: self.filters,
         }
     }
 }
