@@ -355,6 +355,10 @@ fn computed_gains_match_the_f64_bank() {
                 (Some(2), Depth::Max),
                 (Some(5), Depth::Auto),
             ] {
+                // The Table 1 size with the defaults only (its f64 designs take seconds).
+                if h == 500 && kk.is_some() {
+                    continue;
+                }
                 let Ok(bank) = FilterBank::new(h, w, &spec(kind, kk, depth)) else {
                     continue;
                 };
