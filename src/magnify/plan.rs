@@ -212,7 +212,8 @@ pub struct MagnifyPlan {
     /// The ideal filter's analysis keeps every frame's coefficients on the device and its
     /// synthesis collapses them without building the pyramid again.
     pub coefficient_cache: bool,
-    /// Where the build's band load and the collapse's accumulate get the filters' gains.
+    /// Where the build's band load and the collapse's accumulate get the filters' gains
+    /// (stored wherever a Bluestein collapse's accumulate kernel reads them).
     pub filters: FilterSource,
     /// Device memory.
     pub memory: MemoryEstimate,
@@ -488,6 +489,8 @@ impl MagnifyPlan {
             max_bind,
             clip_len,
         )?;
+        // The accumulate kernel of Bluestein collapses reads the stored filters.
+        let needs_stored = plans.iter().any(|g| g.accumulate_kernel);
         let mut plan = MagnifyPlan {
             params: params.clone(),
             clip_len,
@@ -502,10 +505,14 @@ impl MagnifyPlan {
             frame_ffts,
             coefficient_cache: coefficient_cache && ideal_passes.len() == 1,
             ideal_passes,
-            filters: config.filters.unwrap_or(match limits.class {
-                AdapterClass::Gpu => FilterSource::Computed,
-                AdapterClass::Cpu => FilterSource::Stored,
-            }),
+            filters: match config.filters {
+                _ if needs_stored => FilterSource::Stored,
+                Some(f) => f,
+                None => match limits.class {
+                    AdapterClass::Gpu => FilterSource::Computed,
+                    AdapterClass::Cpu => FilterSource::Stored,
+                },
+            },
             memory: MemoryEstimate::default(),
             model: TrafficModel::default(),
             analysis_model: TrafficModel::default(),
@@ -689,9 +696,14 @@ impl MagnifyPlan {
             .sum();
         let grid = (self.bank.height * self.bank.width) as u64;
         let inner = (self.height * self.width) as u64;
-        // Per coefficient: coefficients, row buffer, working buffer, filter gain; per grid
-        // element: spectrum, accumulator, residual gain; per pixel: frame in and out.
-        let pyramid = coefs * (8 + 8 + 8 + 4) + grid * (8 + 8 + 4) + inner * 8;
+        // Per coefficient: coefficients, row buffer, working buffer, filter gain (where
+        // stored); per grid element: spectrum, accumulator, residual gain; per pixel: frame in
+        // and out.
+        let gain = match self.filters {
+            FilterSource::Stored => 4,
+            FilterSource::Computed => 0,
+        };
+        let pyramid = coefs * (8 + 8 + 8 + gain) + grid * (8 + 8 + 4) + inner * 8;
         let blur = if params.sigma > 0.0 { coefs * 8 } else { 0 };
         let phase = coefs * (8 + 4) + blur;
         let temporal_state = coefs * self.phase.state_bytes_per_coefficient();

@@ -957,7 +957,11 @@ impl GpuPyramid {
             let area = hb * wb;
             let filt = group_filters(bank, &shape);
             let support = BandSupport::from_filters(&filt, k, hb, wb);
-            let filt = gpu.buffer_from("band filters", &filt)?;
+            // Computed gains need no filter buffer (a 4-byte stand-in keeps the binding).
+            let filt = match filters {
+                FilterSource::Stored => gpu.buffer_from("band filters", &filt)?,
+                FilterSource::Computed => gpu.buffer_from("band filters (computed)", &[0.0f32])?,
+            };
             let gain = gpu.buffer_from(
                 "band gain constants",
                 &[GainParams::for_group(bank, &shape)],
@@ -1138,6 +1142,11 @@ impl GpuPyramid {
         Traffic,
     )> {
         let gr = &self.groups[g];
+        if self.filters == FilterSource::Computed {
+            return Err(crate::error::Error::gpu(
+                "the accumulate kernel reads stored filters: build the pyramid with                  FilterSource::Stored",
+            ));
+        }
         let kernel = gpu.kernel_from(&accumulate_kernel_source())?;
         let bind = gpu.bind_named(
             &kernel,
