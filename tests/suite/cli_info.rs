@@ -46,3 +46,76 @@ fn unmatched_adapter_name_is_one_clear_line() {
     assert!(err.contains("nonexistent"), "{err}");
     assert!(out.stdout.is_empty());
 }
+
+/// `phasemag bench --json`: the model's keys beside the measurement's, and the plan's choices
+/// for either adapter class (`--plan gpu|cpu --model-only` runs no frames, needs no adapter's
+/// kernels).
+#[test]
+fn bench_json_keys_and_models() {
+    let json = |args: &[&str]| -> serde_json::Value {
+        let out = Command::cargo_bin("phasemag")
+            .unwrap()
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    if crate::common::gpu().is_none() {
+        return;
+    }
+    let size = [
+        "--width",
+        "1024",
+        "--height",
+        "1024",
+        "--json",
+        "--model-only",
+    ];
+    let gpu = json(&[&["bench", "--plan", "gpu"][..], &size[..]].concat());
+    let cpu = json(&[&["bench", "--plan", "cpu"][..], &size[..]].concat());
+    for (v, filters, dataflow) in [(&gpu, "computed", "round-trip"), (&cpu, "stored", "fused")] {
+        let m = &v["model"];
+        for k in [
+            "model_bytes_per_frame",
+            "model_dispatches_per_frame",
+            "model_stages",
+            "model_device_bytes",
+        ] {
+            assert!(m.get(k).is_some(), "missing {k} in {m}");
+        }
+        assert_eq!(m["filters"], filters, "{m}");
+        assert!(
+            m["dataflows"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|d| d == dataflow),
+            "{m}"
+        );
+    }
+    // The GPU plan at 1024², half-octave K = 8, Butterworth-2: the targets.
+    let m = &gpu["model"];
+    assert!(m["model_bytes_per_frame"].as_u64().unwrap() <= 1_800_000_000);
+    assert!(m["model_dispatches_per_frame"].as_u64().unwrap() <= 100);
+    // A short measured run keeps its keys.
+    let v = json(&[
+        "bench", "--width", "96", "--height", "64", "--frames", "2", "--json",
+    ]);
+    for k in [
+        "frames_per_s",
+        "ms_per_frame",
+        "device_bytes",
+        "gpu_ms_per_stage",
+        "model_bytes_per_frame",
+        "model_dispatches_per_frame",
+        "model_stages",
+    ] {
+        assert!(v.get(k).is_some(), "missing {k} in {v}");
+    }
+    assert!(v["frames_per_s"].as_f64().unwrap() > 0.0);
+}
