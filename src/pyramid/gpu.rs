@@ -97,7 +97,8 @@ pub enum FilterSource {
     #[default]
     Stored,
     /// Evaluated in the kernel from the level's constants (`shaders/pyramid/band_gain.wgsl`:
-    /// a log2, a sine or cosine and K - 1 multiplications per element; no filter read; GPUs).
+    /// per element a log2, up to a sine and a cosine, a square root, three divisions and K - 1
+    /// multiplications; no filter read; GPUs).
     Computed,
 }
 
@@ -1144,7 +1145,7 @@ impl GpuPyramid {
         let gr = &self.groups[g];
         if self.filters == FilterSource::Computed {
             return Err(crate::error::Error::gpu(
-                "the accumulate kernel reads stored filters: build the pyramid with                  FilterSource::Stored",
+                "the accumulate kernel reads stored filters: build the pyramid with FilterSource::Stored",
             ));
         }
         let kernel = gpu.kernel_from(&accumulate_kernel_source())?;

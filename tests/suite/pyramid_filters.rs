@@ -313,9 +313,12 @@ mod props {
 
 /// The GPU's computed filters (`FilterSource::Computed`, shaders/pyramid/band_gain.wgsl: the
 /// gain evaluated in the kernel from the level's constants) against the f64 design of every
-/// band of every bank, sizes odd and even (the smooth banks' even edge), orientations 2, 4 and
-/// 8. The gain is at most ≈ 1.3; the f32 evaluation stays within 1e-5 of it, and where the
-/// f64 design is zero it is zero or below 1e-5.
+/// band of every bank, sizes odd and even (the smooth banks' even edge), orientations the
+/// bank's default (4 octave, 8 otherwise), 2 and 5. The gain is at most ≈ 1.3. On CPU adapters
+/// (lavapipe: libm-accurate sin, cos and log2) the f32 evaluation stays within 1e-5 of it, and
+/// where the f64 design is zero it is zero or below 1e-5. Elsewhere WGSL promises sin and cos
+/// only to 2⁻¹¹ absolute on [-π, π], so the bound there is 1e-3 (a wrong formula is off by far
+/// more).
 #[test]
 fn computed_gains_match_the_f64_bank() {
     use phasemag::gpu::{Access, Batch};
@@ -346,6 +349,10 @@ fn computed_gains_match_the_f64_bank() {
             &[Access::Uniform, Access::Uniform, Access::ReadWrite],
         )
         .unwrap();
+    let tol = match gpu.class() {
+        phasemag::gpu::AdapterClass::Cpu => 1e-5,
+        phasemag::gpu::AdapterClass::Gpu => 1e-3,
+    };
     let mut worst = 0.0f64;
     let mut checked = 0usize;
     for &(h, w) in &[(64usize, 64usize), (97, 131), (96, 160), (500, 1000)] {
@@ -404,7 +411,7 @@ fn computed_gains_match_the_f64_bank() {
                                 let g = got[s * hb * wb + i * wb + j] as f64;
                                 let d = (g - want).abs();
                                 assert!(
-                                    d <= 1e-5,
+                                    d <= tol,
                                     "{h}×{w} {kind:?} K={:?} level {} k {}: ({i}, {j}) \
                                      computed {g} against {want}",
                                     kk,

@@ -149,7 +149,8 @@ pub struct EngineArgs {
     pub no_coefficient_cache: bool,
     /// Where the band load and the collapse's accumulate get the filters' gains: computed in
     /// the kernel (default on GPUs; no filter read, 4 bytes less per element) or stored
-    /// (default on CPU adapters).
+    /// (default on CPU adapters, and wherever a Bluestein frame size's collapse needs the
+    /// separate accumulate kernel, which reads them; `bench` prints which ran).
     #[arg(long, value_enum)]
     pub filters: Option<phasemag::pyramid::gpu::FilterSource>,
 }
