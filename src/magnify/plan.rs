@@ -699,10 +699,7 @@ impl MagnifyPlan {
         // Per coefficient: coefficients, row buffer, working buffer, filter gain (where
         // stored); per grid element: spectrum, accumulator, residual gain; per pixel: frame in
         // and out.
-        let gain = match self.filters {
-            FilterSource::Stored => 4,
-            FilterSource::Computed => 0,
-        };
+        let gain = self.filters.bytes_per_gain();
         let pyramid = coefs * (8 + 8 + 8 + gain) + grid * (8 + 8 + 4) + inner * 8;
         let blur = if params.sigma > 0.0 { coefs * 8 } else { 0 };
         let phase = coefs * (8 + 4) + blur;

@@ -102,6 +102,16 @@ pub enum FilterSource {
     Computed,
 }
 
+impl FilterSource {
+    /// Device bytes a hook reads per gain (and the filter buffers hold per coefficient).
+    pub fn bytes_per_gain(self) -> u64 {
+        match self {
+            FilterSource::Stored => 4,
+            FilterSource::Computed => 0,
+        }
+    }
+}
+
 /// Orientations a group's [`GainParams`] holds (the most [`crate::pyramid::PyramidSpec`]
 /// allows).
 pub const GAIN_MAX_BANDS: usize = 16;
@@ -461,64 +471,28 @@ pub fn collapse_last_spec(
 pub fn band_load_traffic(src: FilterSource) -> HookTraffic {
     HookTraffic {
         per_element: Traffic {
-            read: 8 + filter_bytes(src),
+            read: 8 + src.bytes_per_gain(),
             written: 0,
         },
-        ..BAND_LOAD_TRAFFIC
+        ..Default::default()
     }
 }
 
 /// Bytes of the accumulate hook: filter per term (4, where stored), accumulator read and
-/// written per sum.
+/// written per sum (8 each).
 pub fn accumulate_traffic(src: FilterSource) -> HookTraffic {
     HookTraffic {
         per_term: Traffic {
-            read: filter_bytes(src),
+            read: src.bytes_per_gain(),
             written: 0,
         },
-        ..ACCUMULATE_TRAFFIC
+        per_sum: Traffic {
+            read: 8,
+            written: 8,
+        },
+        ..Default::default()
     }
 }
-
-fn filter_bytes(src: FilterSource) -> u64 {
-    match src {
-        FilterSource::Stored => 4,
-        FilterSource::Computed => 0,
-    }
-}
-
-/// Bytes per call of the band load hook with stored filters: spectrum (8) and filter (4).
-pub const BAND_LOAD_TRAFFIC: HookTraffic = HookTraffic {
-    per_element: Traffic {
-        read: 12,
-        written: 0,
-    },
-    per_term: Traffic {
-        read: 0,
-        written: 0,
-    },
-    per_sum: Traffic {
-        read: 0,
-        written: 0,
-    },
-};
-
-/// Bytes of the accumulate hook with stored filters: filter per term (4), accumulator read and
-/// written per sum.
-pub const ACCUMULATE_TRAFFIC: HookTraffic = HookTraffic {
-    per_element: Traffic {
-        read: 0,
-        written: 0,
-    },
-    per_term: Traffic {
-        read: 4,
-        written: 0,
-    },
-    per_sum: Traffic {
-        read: 8,
-        written: 8,
-    },
-};
 
 /// The band load hook's code (one- or two-element form) with gains from `src`.
 pub fn band_load_code(pair: bool, src: FilterSource) -> HookCode {

@@ -43,6 +43,17 @@ fn psnr(a: &[f32], b: &[f64]) -> f64 {
     10.0 * (1.0 / mse).log10()
 }
 
+/// The lowest PSNR over the frames of two f32 clips.
+fn worst_psnr(a: &[Vec<f32>], b: &[Vec<f32>]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| {
+            let y: Vec<f64> = y.iter().map(|&v| v as f64).collect();
+            psnr(x, &y)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// An FFT engine and the plan overrides of one execution: global passes tuned as on CPU
 /// adapters with the rows-first fused dataflow (what lavapipe runs), or workgroup-memory
 /// transforms with the GPU's three-dispatch round trip (what GPUs run, forced here).
@@ -432,14 +443,7 @@ fn fused_and_separate_dispatches_agree() {
             let a = run(&engine(exec), p);
             let b = run(&separate(engine(exec)), p);
             assert_eq!(a.len(), b.len());
-            let worst = a
-                .iter()
-                .zip(&b)
-                .map(|(x, y)| {
-                    let y: Vec<f64> = y.iter().map(|&v| v as f64).collect();
-                    psnr(x, &y)
-                })
-                .fold(f64::INFINITY, f64::min);
+            let worst = worst_psnr(&a, &b);
             eprintln!("{name} {exec:?}: fused vs separate worst-frame PSNR {worst:.1} dB");
             assert!(worst >= 100.0, "{name} {exec:?}: {worst:.1} dB");
         }
@@ -451,14 +455,7 @@ fn fused_and_separate_dispatches_agree() {
         let mut stored = engine(Execution::Workgroup);
         stored.config.filters = Some(FilterSource::Stored);
         let b = run(&stored, p);
-        let worst = a
-            .iter()
-            .zip(&b)
-            .map(|(x, y)| {
-                let y: Vec<f64> = y.iter().map(|&v| v as f64).collect();
-                psnr(x, &y)
-            })
-            .fold(f64::INFINITY, f64::min);
+        let worst = worst_psnr(&a, &b);
         eprintln!("{name}: computed vs stored filters worst-frame PSNR {worst:.1} dB");
         assert!(worst >= 100.0, "{name}: computed vs stored {worst:.1} dB");
     }
