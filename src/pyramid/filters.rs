@@ -525,28 +525,48 @@ impl Radial {
     }
 }
 
+/// The polar grid of one frame size ([`polar_grid`]), computed once and shared by every
+/// [`Design`] on it (the depth search tries one design per height).
+struct Grid {
+    height: usize,
+    width: usize,
+    rad: Vec<f64>,
+    angle: Vec<f64>,
+}
+
+impl Grid {
+    fn new(height: usize, width: usize) -> Self {
+        let (rad, angle) = polar_grid(height, width);
+        Grid {
+            height,
+            width,
+            rad,
+            angle,
+        }
+    }
+}
+
 /// Per-pixel evaluation of every filter of a bank (before cropping).
-struct Design {
+struct Design<'g> {
     height: usize,
     width: usize,
     kk: usize,
     sqrt_c: f64,
     radial: Radial,
-    rad: Vec<f64>,
-    angle: Vec<f64>,
+    rad: &'g [f64],
+    angle: &'g [f64],
 }
 
-impl Design {
-    fn new(height: usize, width: usize, kind: Pyramid, kk: usize, ht: usize) -> Self {
-        let (rad, angle) = polar_grid(height, width);
+impl<'g> Design<'g> {
+    fn new(grid: &'g Grid, kind: Pyramid, kk: usize, ht: usize) -> Self {
         Design {
-            height,
-            width,
+            height: grid.height,
+            width: grid.width,
             kk,
             sqrt_c: angular_constant(kk).sqrt(),
             radial: Radial::new(kind, ht),
-            rad,
-            angle,
+            rad: &grid.rad,
+            angle: &grid.angle,
         }
     }
 
@@ -693,6 +713,19 @@ impl FilterBank {
     /// (min side < 8 px at the reference depth); `Depth::Levels(0)`; a depth at which some band
     /// would have no non-zero coefficient.
     pub fn new(height: usize, width: usize, spec: &PyramidSpec) -> Result<FilterBank> {
+        let grid = Grid::new(height, width);
+        let ht = Self::resolve_height(&grid, spec)?;
+        Self::build(&grid, spec.kind, spec.orientation_count(), ht)
+    }
+
+    /// The pyramid height (octaves) `spec.depth` gives on an `height×width` frame, without
+    /// designing the bank (errors as [`FilterBank::new`]'s, less those of the design itself).
+    pub fn octaves_for(height: usize, width: usize, spec: &PyramidSpec) -> Result<usize> {
+        Self::resolve_height(&Grid::new(height, width), spec)
+    }
+
+    fn resolve_height(grid: &Grid, spec: &PyramidSpec) -> Result<usize> {
+        let (height, width) = (grid.height, grid.width);
         let kk = spec.orientation_count();
         if !(2..=16).contains(&kk) {
             return Err(Error::param(
@@ -730,13 +763,13 @@ impl FilterBank {
             Depth::Extra(n) => reference_height(height, width) + n,
             Depth::Auto => {
                 let want = reference_height(height, width) + AUTO_EXTRA_OCTAVES;
-                match max_height(height, width, spec.kind, kk) {
+                match max_height_on(grid, spec.kind, kk) {
                     Some(m) => want.min(m),
                     None => want,
                 }
                 .max(1)
             }
-            Depth::Max => max_height(height, width, spec.kind, kk).ok_or_else(|| {
+            Depth::Max => max_height_on(grid, spec.kind, kk).ok_or_else(|| {
                 Error::param(
                     "depth",
                     format!(
@@ -746,7 +779,7 @@ impl FilterBank {
                 )
             })?,
         };
-        Self::build(height, width, spec.kind, kk, ht)
+        Ok(ht)
     }
 
     /// The bank for `height × width` frames padded as `spec.pad` asks: built on the padded grid
@@ -771,14 +804,9 @@ impl FilterBank {
         Ok((bank, plan))
     }
 
-    fn build(
-        height: usize,
-        width: usize,
-        kind: Pyramid,
-        kk: usize,
-        ht: usize,
-    ) -> Result<FilterBank> {
-        let d = Design::new(height, width, kind, kk, ht);
+    fn build(grid: &Grid, kind: Pyramid, kk: usize, ht: usize) -> Result<FilterBank> {
+        let (height, width) = (grid.height, grid.width);
+        let d = Design::new(grid, kind, kk, ht);
         let radial = &d.radial;
         let levels = radial.levels;
         let n = height * width;
@@ -852,7 +880,7 @@ impl FilterBank {
                              (level {level}, orientation {k}) without support; the largest \
                              usable height is {} (or pad the frame: --pad reflect)",
                             kind.name(),
-                            max_height(height, width, kind, kk).unwrap_or(0)
+                            max_height_on(grid, kind, kk).unwrap_or(0)
                         ),
                     ));
                 };
@@ -960,11 +988,15 @@ impl FilterBank {
 /// Largest `ht` for which every band of `kind` with `kk` orientations keeps support on an
 /// `height×width` frame (`None` when not even `ht = 1` does).
 pub fn max_height(height: usize, width: usize, kind: Pyramid, kk: usize) -> Option<usize> {
+    max_height_on(&Grid::new(height, width), kind, kk)
+}
+
+fn max_height_on(grid: &Grid, kind: Pyramid, kk: usize) -> Option<usize> {
     // The coarsest level is the first to lose support; it loses it for good once it does.
     let mut best = None;
-    let cap = 2 * (height.max(width).ilog2() as usize + 2);
+    let cap = 2 * (grid.height.max(grid.width).ilog2() as usize + 2);
     for ht in 1..=cap {
-        let d = Design::new(height, width, kind, kk, ht);
+        let d = Design::new(grid, kind, kk, ht);
         let ok = (0..d.radial.levels)
             .rev()
             .take(kind.filters_per_octave().max(2))

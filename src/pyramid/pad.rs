@@ -133,11 +133,7 @@ impl PadPlan {
             Depth::Auto if spec.pad.mode != PadMode::None => {
                 Some(reference_height(height, width) + super::filters::AUTO_EXTRA_OCTAVES)
             }
-            Depth::Auto => Some(
-                FilterBank::new(height, width, spec)
-                    .map(|b| b.octaves)
-                    .unwrap_or(1),
-            ),
+            Depth::Auto => Some(FilterBank::octaves_for(height, width, spec).unwrap_or(1)),
             Depth::Levels(n) => Some(n),
             Depth::Max => None,
         };
