@@ -10,21 +10,11 @@
 // estimate rounded to whole band pixels, n, and only the remainder d - n enters the residual,
 // r = wrap(arg(c(x + n) conj(c_r(x))) + g . (d - n)): the first-order phase model then spans
 // at most half a band pixel instead of the whole displacement (no interpolation of the band).
-// Host-supplied constants: WG, WARPED (host struct: field::FieldParams).
+// Host-supplied constants: WG, WARPED; FieldParams is field_params.wgsl.
 
-struct FieldParams {
-    hb: u32,
-    wb: u32,
-    count: u32,
-    npts: u32,
-    sx: f32,
-    sy: f32,
-    rx: f32,
-    ry: f32,
-}
-
-// Bindings (declared by field): coef (current band group), refc (the reference's),
-// pts (x, y, dx, dy per point, frame px), sums (six per point and band image), fp.
+// Bindings (declared by field): coef (current band group), refc (the reference's), slopes
+// and ref_slopes (their phase slopes, phase_grad.wgsl), pts (x, y, dx, dy per point, frame
+// px), sums (six per point and band image), fp.
 
 const PI: f32 = 3.14159265358979;
 
@@ -63,23 +53,17 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var acc = array<f32, 6>(0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     for (var i = i0; i < i1; i++) {
         for (var j = j0; j < j1; j++) {
-            let rjp = base + i * fp.wb + (j + 1u) % fp.wb;
-            let rjm = base + i * fp.wb + (j + fp.wb - 1u) % fp.wb;
-            let rip = base + ((i + 1u) % fp.hb) * fp.wb + j;
-            let rim = base + ((i + fp.hb - 1u) % fp.hb) * fp.wb + j;
-            // The current band's pixel (moved by n) and its neighbours.
+            // The current band's pixel (moved by n).
             let ci = (i + oi) % fp.hb;
             let cj = (j + oj) % fp.wb;
-            let jp = base + ci * fp.wb + (cj + 1u) % fp.wb;
-            let jm = base + ci * fp.wb + (cj + fp.wb - 1u) % fp.wb;
-            let ip = base + ((ci + 1u) % fp.hb) * fp.wb + cj;
-            let im = base + ((ci + fp.hb - 1u) % fp.hb) * fp.wb + cj;
-            let cr = refc[base + i * fp.wb + j];
-            let c = coef[base + ci * fp.wb + cj];
-            let gx = 0.25 * fp.sx * (carg(cmul(refc[rjp], cconj(cr))) + carg(cmul(cr, cconj(refc[rjm])))
-                + carg(cmul(coef[jp], cconj(c))) + carg(cmul(c, cconj(coef[jm]))));
-            let gy = 0.25 * fp.sy * (carg(cmul(refc[rip], cconj(cr))) + carg(cmul(cr, cconj(refc[rim])))
-                + carg(cmul(coef[ip], cconj(c))) + carg(cmul(c, cconj(coef[im]))));
+            let r_at = base + i * fp.wb + j;
+            let c_at = base + ci * fp.wb + cj;
+            let cr = refc[r_at];
+            let c = coef[c_at];
+            // The two images' phase slopes (phase_grad.wgsl), averaged.
+            let g = ref_slopes[r_at] + slopes[c_at];
+            let gx = 0.25 * fp.sx * g.x;
+            let gy = 0.25 * fp.sy * g.y;
             let w = sqrt(cabs2(cr) * cabs2(c));
             let r = wrap(carg(cmul(c, cconj(cr))) + gx * rest.x + gy * rest.y);
             acc[0] += w * gx * gx;

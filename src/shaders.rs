@@ -40,8 +40,12 @@ pub const AMPLIFY: &str = include_str!("../shaders/phase/amplify.wgsl");
 pub const BLUR: &str = include_str!("../shaders/phase/blur.wgsl");
 /// Phase-based displacement sums over a region of interest.
 pub const PHASE_TRACK: &str = include_str!("../shaders/phase_track.wgsl");
+/// The displacement field's `FieldParams`.
+pub const FIELD_PARAMS: &str = include_str!("../shaders/field_params.wgsl");
 /// Phase-based displacement sums in a window around each of many points.
 pub const PHASE_FIELD: &str = include_str!("../shaders/phase_field.wgsl");
+/// The phase slopes of a band group's pixels, which the field's windows share.
+pub const PHASE_GRAD: &str = include_str!("../shaders/phase_grad.wgsl");
 /// Lagrangian magnification's render (`lagrangian_warp.wgsl`).
 pub const LAGRANGIAN_WARP: &str = include_str!("../shaders/lagrangian_warp.wgsl");
 

@@ -36,7 +36,7 @@ use crate::shaders::{self, Const};
 use crate::track::phase::PhaseMeter;
 use crate::track::Roi;
 
-/// Host twin of WGSL `FieldParams` (`shaders/phase_field.wgsl`).
+/// Host twin of WGSL `FieldParams` (`shaders/field_params.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct FieldParams {
@@ -76,13 +76,37 @@ pub fn kernel_source(warped: bool) -> KernelSource {
         },
         body: shaders::compose(
             &[Const::U32("WG", WG), Const::Bool("WARPED", warped)],
-            &[shaders::COMPLEX, shaders::PHASE_FIELD],
+            &[
+                shaders::COMPLEX,
+                shaders::FIELD_PARAMS,
+                shaders::PHASE_FIELD,
+            ],
         ),
         bindings: vec![
             BindingDecl::new("coef", "array<vec2<f32>>", Access::Read),
             BindingDecl::new("refc", "array<vec2<f32>>", Access::Read),
+            BindingDecl::new("slopes", "array<vec2<f32>>", Access::Read),
+            BindingDecl::new("ref_slopes", "array<vec2<f32>>", Access::Read),
             BindingDecl::new("pts", "array<vec4<f32>>", Access::Read),
             BindingDecl::new("sums", "array<f32>", Access::ReadWrite),
+            BindingDecl::new("fp", "FieldParams", Access::Uniform),
+        ],
+    }
+}
+
+/// The phase-slope kernel (`shaders/phase_grad.wgsl`): per pixel of a band group (`src`),
+/// the phase differences to its neighbours (`slopes`), which [`kernel_source`] reads for the
+/// reference and the current frame instead of recomputing them in every window.
+pub fn slopes_kernel_source() -> KernelSource {
+    KernelSource {
+        label: "phase slopes".into(),
+        body: shaders::compose(
+            &[Const::U32("WG", WG)],
+            &[shaders::COMPLEX, shaders::FIELD_PARAMS, shaders::PHASE_GRAD],
+        ),
+        bindings: vec![
+            BindingDecl::new("src", "array<vec2<f32>>", Access::Read),
+            BindingDecl::new("slopes", "array<vec2<f32>>", Access::ReadWrite),
             BindingDecl::new("fp", "FieldParams", Access::Uniform),
         ],
     }
@@ -204,9 +228,13 @@ struct FieldGroup {
     params: GpuBuffer,
     sums: GpuBuffer,
     bind: Bindings,
+    /// The current frame's phase slopes from its coefficients (once per frame).
+    slopes_bind: Bindings,
+    slopes_grid: [u32; 3],
     fp: FieldParams,
     grid: [u32; 3],
     _refc: GpuBuffer,
+    _slopes: [GpuBuffer; 2],
 }
 
 /// Per-component confidence from a point's information matrix `[Σw gx², Σw gx gy, Σw gy²]`:
@@ -230,6 +258,7 @@ pub struct PhaseField<'g> {
     gpu: &'g Gpu,
     meter: PhaseMeter,
     kernel: Arc<Kernel>,
+    slopes_kernel: Arc<Kernel>,
     groups: Vec<FieldGroup>,
     pts: GpuBuffer,
     points: Vec<FieldPoint>,
@@ -271,6 +300,7 @@ impl<'g> PhaseField<'g> {
         }
         let meter = PhaseMeter::new(gpu, fft, h, w, &opts.pyramid)?;
         let kernel = gpu.kernel_from(&kernel_source(opts.warped))?;
+        let slopes_kernel = gpu.kernel_from(&slopes_kernel_source())?;
         meter.build(gpu, reference);
         let n = points.len();
         let pts = gpu.buffer("field points", (n * 16) as u64)?;
@@ -302,16 +332,42 @@ impl<'g> PhaseField<'g> {
             };
             let params = gpu.buffer_from("field params", &[fp])?;
             let sums = gpu.buffer("field sums", (n * shape.count() * SUMS * 4) as u64)?;
+            let slopes = gpu.buffer("field slopes", coef.size())?;
+            let ref_slopes = gpu.buffer("field reference slopes", coef.size())?;
             let bind = gpu.bind_named(
                 &kernel,
                 &[
                     ("coef", coef.into()),
                     ("refc", (&refc).into()),
+                    ("slopes", (&slopes).into()),
+                    ("ref_slopes", (&ref_slopes).into()),
                     ("pts", (&pts).into()),
                     ("sums", (&sums).into()),
                     ("fp", (&params).into()),
                 ],
             )?;
+            let slopes_bind = gpu.bind_named(
+                &slopes_kernel,
+                &[
+                    ("src", coef.into()),
+                    ("slopes", (&slopes).into()),
+                    ("fp", (&params).into()),
+                ],
+            )?;
+            let (slopes_grid, _) = gpu.grid((shape.coefficients()).div_ceil(WG as usize) as u64)?;
+            // The reference's slopes, once (its coefficients are the current ones now).
+            let ref_bind = gpu.bind_named(
+                &slopes_kernel,
+                &[
+                    ("src", coef.into()),
+                    ("slopes", (&ref_slopes).into()),
+                    ("fp", (&params).into()),
+                ],
+            )?;
+            let mut sb = Batch::new();
+            sb.dispatch(&slopes_kernel, &ref_bind, slopes_grid);
+            sb.dispatch(&slopes_kernel, &slopes_bind, slopes_grid);
+            gpu.submit(&sb);
             let (grid, _) = gpu.grid((n * shape.count()).div_ceil(WG as usize) as u64)?;
             groups.push(FieldGroup {
                 level: shape.level,
@@ -319,9 +375,12 @@ impl<'g> PhaseField<'g> {
                 params,
                 sums,
                 bind,
+                slopes_bind,
+                slopes_grid,
                 fp,
                 grid,
                 _refc: refc,
+                _slopes: [slopes, ref_slopes],
             });
         }
         let levels = groups.iter().map(|g| g.level).max().unwrap_or(0) + 1;
@@ -399,6 +458,7 @@ impl<'g> PhaseField<'g> {
             gpu,
             meter,
             kernel,
+            slopes_kernel,
             groups,
             pts,
             points,
@@ -490,6 +550,11 @@ impl<'g> PhaseField<'g> {
             ));
         }
         self.meter.build(self.gpu, frame);
+        let mut sb = Batch::new();
+        for g in &self.groups {
+            sb.dispatch(&self.slopes_kernel, &g.slopes_bind, g.slopes_grid);
+        }
+        self.gpu.submit(&sb);
         let mut est: Vec<[f64; 2]> = match self.frames {
             0 => vec![[0.0; 2]; self.active.len()],
             1 => self.prev.clone(),

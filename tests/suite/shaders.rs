@@ -368,6 +368,10 @@ fn element_kernels_check() {
     }
     check(&phasemag::pyramid::gpu::accumulate_kernel_source());
     check(&phasemag::track::phase::kernel_source());
+    for warped in [false, true] {
+        check(&phasemag::field::kernel_source(warped));
+    }
+    check(&phasemag::field::slopes_kernel_source());
 }
 
 /// A binding a kernel declares but does not use, one it uses under another name, and a
@@ -519,6 +523,11 @@ fn host_structs_match_wgsl() {
         TrackParams,
         phasemag::track::phase::kernel_source().wgsl(),
         [hb, wb, r0, r1, c0, c1, sx, sy, dx, dy, pad0, pad1]
+    );
+    layout_matches!(
+        phasemag::field::FieldParams,
+        phasemag::field::kernel_source(false).wgsl(),
+        [hb, wb, count, npts, sx, sy, rx, ry]
     );
     layout_matches!(
         phasemag::lagrangian::WarpParams,

@@ -237,14 +237,15 @@ fn phase_tracker_kernel_matches_cpu() {
     }
 }
 
-/// The displacement field's kernel (`shaders/phase_field.wgsl`) against a CPU f64 twin of its
-/// six sums per (point, band image), on seeded random coefficients, plain and warped (the
-/// current band read at the window moved by the estimate's whole band pixels, modulo the size). Points lie near the borders
-/// too (the window is clamped), estimates span several band pixels. Tolerance: 1e-4 of the
-/// largest magnitude of each sum over the items (f32 sums of ≤ 64 terms).
+/// The displacement field's kernels (`shaders/phase_grad.wgsl`, the two images' phase slopes,
+/// then `shaders/phase_field.wgsl`) against a CPU f64 twin of the six sums per (point, band
+/// image), on seeded random coefficients, plain and warped (the current band read at the
+/// window moved by the estimate's whole band pixels, modulo the size). Points lie near the
+/// borders too (the window is clamped), estimates span several band pixels. Tolerance: 1e-4
+/// of the largest magnitude of each sum over the items (f32 sums of ≤ 64 terms).
 #[test]
 fn field_kernel_matches_cpu() {
-    use phasemag::field::{kernel_source, FieldParams};
+    use phasemag::field::{kernel_source, slopes_kernel_source, FieldParams};
     use phasemag::gpu::Batch;
     let Some(g) = crate::common::gpu() else {
         return;
@@ -291,12 +292,17 @@ fn field_kernel_matches_cpu() {
             .buffer("sums", (pts.len() * count * 6 * 4) as u64)
             .unwrap();
         let bf = g.buffer_from("fp", &[fp]).unwrap();
+        let slope_kernel = g.kernel_from(&slopes_kernel_source()).unwrap();
+        let sc = g.buffer("slopes", (coef.len() * 8) as u64).unwrap();
+        let sr = g.buffer("ref slopes", (refc.len() * 8) as u64).unwrap();
         let bind = g
             .bind_named(
                 &kernel,
                 &[
                     ("coef", (&bc).into()),
                     ("refc", (&br).into()),
+                    ("slopes", (&sc).into()),
+                    ("ref_slopes", (&sr).into()),
                     ("pts", (&bp).into()),
                     ("sums", (&bs).into()),
                     ("fp", (&bf).into()),
@@ -304,7 +310,25 @@ fn field_kernel_matches_cpu() {
             )
             .unwrap();
         let (grid, _) = g.grid((pts.len() * count).div_ceil(64) as u64).unwrap();
+        let (sgrid, _) = g.grid(coef.len().div_ceil(64) as u64).unwrap();
+        let slope_binds: Vec<_> = [(&bc, &sc), (&br, &sr)]
+            .into_iter()
+            .map(|(src, dst)| {
+                g.bind_named(
+                    &slope_kernel,
+                    &[
+                        ("src", src.into()),
+                        ("slopes", dst.into()),
+                        ("fp", (&bf).into()),
+                    ],
+                )
+                .unwrap()
+            })
+            .collect();
         let mut b = Batch::new();
+        for sb in &slope_binds {
+            b.dispatch(&slope_kernel, sb, sgrid);
+        }
         b.dispatch(&kernel, &bind, grid);
         g.submit(&b);
         let got: Vec<f32> = g.read(&bs, 0, pts.len() * count * 6).unwrap();
