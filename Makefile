@@ -61,6 +61,8 @@ demo-real: setup
 # run on their own afterwards, so other tests' allocations do not disturb them.
 MEMORY_TESTS := long_stream:: video_streaming::
 
+# clippy --all-targets compiles the benches' code too; `make bench` builds and runs them (in
+# the bench profile, a second build of the library).
 test: setup
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --release --all-targets -- -D warnings
@@ -71,7 +73,6 @@ test: setup
 	$(CARGO) run --release --example track
 	$(MAKE) test-slurm
 	$(MAKE) test-python
-	$(CARGO) bench --no-run
 
 # A live one-node Slurm cluster on this machine (installs slurm-wlm and munge; needs root) runs
 # docs/phasemag-array.sbatch as a 3-task job array; the stitched result must equal one run.
@@ -92,6 +93,7 @@ bench: setup
 
 # The 5,000-frame streaming memory check (2-7 minutes on lavapipe), the modes peak-memory
 # check (1,000 against 4,000 frames, ≈ 3 minutes) and the Lagrangian field on the full-size
-# textured and flat clips (≈ 2 minutes each); not part of make test.
+# textured and flat clips (≈ 2 minutes each), and one-sided band crops against symmetric ones
+# with the CPU f64 reference (≈ 30 s); not part of make test.
 test-long: setup
-	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release --test suite -- --ignored --nocapture long_stream:: lagrangian::
+	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release --test suite -- --ignored --nocapture long_stream:: lagrangian:: one_sided::
