@@ -96,4 +96,5 @@ bench: setup
 # textured and flat clips (≈ 2 minutes each), and one-sided band crops against symmetric ones
 # with the CPU f64 reference (≈ 30 s); not part of make test.
 test-long: setup
-	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release --test suite -- --ignored --nocapture long_stream:: lagrangian:: one_sided::
+	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release --test suite -- --ignored --nocapture long_stream:: lagrangian::
+	PHASEMAG_REQUIRE_GPU=1 $(CARGO) test --release --test suite -- --ignored --nocapture one_sided::

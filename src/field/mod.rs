@@ -5,7 +5,9 @@
 //! local phase of the oriented bands of the complex steerable pyramid in a small window around
 //! the point: the same weighted least squares as the ROI phase tracker ([`crate::track::phase`],
 //! `shaders/phase_track.wgsl`), one window per point, all points in one dispatch per band group
-//! (`shaders/phase_field.wgsl`) right after the pyramid is built on the GPU. Two levels are used,
+//! (`shaders/phase_field.wgsl`) right after the pyramid is built on the GPU and a dispatch per
+//! group has computed every band pixel's phase slopes once (`shaders/phase_grad.wgsl`; the
+//! windows overlap and share them). Two levels are used,
 //! coarse to fine: the level above the measurement level `L` gives a prior (it follows motions
 //! of more than a band pixel), then two solves at level `L` refine it.
 //!
@@ -228,13 +230,17 @@ struct FieldGroup {
     params: GpuBuffer,
     sums: GpuBuffer,
     bind: Bindings,
-    /// The current frame's phase slopes from its coefficients (once per frame).
-    slopes_bind: Bindings,
+    /// The group's index in the pyramid.
+    index: usize,
+    /// The current frame's phase slopes from its coefficients (once per frame; made for the
+    /// measuring levels only, once the level is chosen).
+    slopes_bind: Option<Bindings>,
     slopes_grid: [u32; 3],
     fp: FieldParams,
     grid: [u32; 3],
-    _refc: GpuBuffer,
-    _slopes: [GpuBuffer; 2],
+    refc: GpuBuffer,
+    ref_slopes: GpuBuffer,
+    _slopes: Option<GpuBuffer>,
 }
 
 /// Per-component confidence from a point's information matrix `[Σw gx², Σw gx gy, Σw gy²]`:
@@ -332,30 +338,9 @@ impl<'g> PhaseField<'g> {
             };
             let params = gpu.buffer_from("field params", &[fp])?;
             let sums = gpu.buffer("field sums", (n * shape.count() * SUMS * 4) as u64)?;
-            let slopes = gpu.buffer("field slopes", coef.size())?;
+            // The reference's slopes, once. The pass below measures the reference against
+            // itself, so they are the current image's slopes too.
             let ref_slopes = gpu.buffer("field reference slopes", coef.size())?;
-            let bind = gpu.bind_named(
-                &kernel,
-                &[
-                    ("coef", coef.into()),
-                    ("refc", (&refc).into()),
-                    ("slopes", (&slopes).into()),
-                    ("ref_slopes", (&ref_slopes).into()),
-                    ("pts", (&pts).into()),
-                    ("sums", (&sums).into()),
-                    ("fp", (&params).into()),
-                ],
-            )?;
-            let slopes_bind = gpu.bind_named(
-                &slopes_kernel,
-                &[
-                    ("src", coef.into()),
-                    ("slopes", (&slopes).into()),
-                    ("fp", (&params).into()),
-                ],
-            )?;
-            let (slopes_grid, _) = gpu.grid((shape.coefficients()).div_ceil(WG as usize) as u64)?;
-            // The reference's slopes, once (its coefficients are the current ones now).
             let ref_bind = gpu.bind_named(
                 &slopes_kernel,
                 &[
@@ -364,10 +349,22 @@ impl<'g> PhaseField<'g> {
                     ("fp", (&params).into()),
                 ],
             )?;
+            let (slopes_grid, _) = gpu.grid(shape.coefficients().div_ceil(WG as usize) as u64)?;
             let mut sb = Batch::new();
             sb.dispatch(&slopes_kernel, &ref_bind, slopes_grid);
-            sb.dispatch(&slopes_kernel, &slopes_bind, slopes_grid);
             gpu.submit(&sb);
+            let bind = gpu.bind_named(
+                &kernel,
+                &[
+                    ("coef", coef.into()),
+                    ("refc", (&refc).into()),
+                    ("slopes", (&ref_slopes).into()),
+                    ("ref_slopes", (&ref_slopes).into()),
+                    ("pts", (&pts).into()),
+                    ("sums", (&sums).into()),
+                    ("fp", (&params).into()),
+                ],
+            )?;
             let (grid, _) = gpu.grid((n * shape.count()).div_ceil(WG as usize) as u64)?;
             groups.push(FieldGroup {
                 level: shape.level,
@@ -375,12 +372,14 @@ impl<'g> PhaseField<'g> {
                 params,
                 sums,
                 bind,
-                slopes_bind,
+                index: g,
+                slopes_bind: None,
                 slopes_grid,
                 fp,
                 grid,
-                _refc: refc,
-                _slopes: [slopes, ref_slopes],
+                refc,
+                ref_slopes,
+                _slopes: None,
             });
         }
         let levels = groups.iter().map(|g| g.level).max().unwrap_or(0) + 1;
@@ -453,6 +452,30 @@ impl<'g> PhaseField<'g> {
             g.fp.npts = na as u32;
             gpu.write(&g.params, 0, &[g.fp]);
             g.grid = gpu.grid((na * g.count).div_ceil(WG as usize) as u64)?.0;
+            // The current frame's slopes, in their own buffer from here on.
+            let coef = pyr.coefficients(g.index);
+            let slopes = gpu.buffer("field slopes", coef.size())?;
+            g.slopes_bind = Some(gpu.bind_named(
+                &slopes_kernel,
+                &[
+                    ("src", coef.into()),
+                    ("slopes", (&slopes).into()),
+                    ("fp", (&g.params).into()),
+                ],
+            )?);
+            g.bind = gpu.bind_named(
+                &kernel,
+                &[
+                    ("coef", coef.into()),
+                    ("refc", (&g.refc).into()),
+                    ("slopes", (&slopes).into()),
+                    ("ref_slopes", (&g.ref_slopes).into()),
+                    ("pts", (&pts).into()),
+                    ("sums", (&g.sums).into()),
+                    ("fp", (&g.params).into()),
+                ],
+            )?;
+            g._slopes = Some(slopes);
         }
         Ok(PhaseField {
             gpu,
@@ -552,7 +575,8 @@ impl<'g> PhaseField<'g> {
         self.meter.build(self.gpu, frame);
         let mut sb = Batch::new();
         for g in &self.groups {
-            sb.dispatch(&self.slopes_kernel, &g.slopes_bind, g.slopes_grid);
+            let bind = g.slopes_bind.as_ref().expect("made with the group");
+            sb.dispatch(&self.slopes_kernel, bind, g.slopes_grid);
         }
         self.gpu.submit(&sb);
         let mut est: Vec<[f64; 2]> = match self.frames {

@@ -12,7 +12,7 @@
 use phasemag::fft::next_fast_len;
 use phasemag::frame::Frame;
 use phasemag::magnify::MagnifyParams;
-use phasemag::pyramid::{Crop, FilterBank};
+use phasemag::pyramid::{Crop, Depth, FilterBank, PyramidSpec};
 use phasemag::track::{make_tracker, Roi, TrackerKind, TrackerOptions};
 use phasemag::video::synth::{render_frame, SynthParams};
 
@@ -105,9 +105,10 @@ fn p2p(v: &[f64]) -> f64 {
 
 /// Table 1's square at 300×150 (110 px, 1.74 px peak to peak at 5 Hz, 50 frames at 125 fps:
 /// two whole cycles, so the ideal 4-6 Hz band passes the motion whole), magnified by the CPU
-/// f64 reference with the default bank (half-octave, K = 8, depth auto) and with its
-/// one-sided crops, α = 0 to 12 (beyond it KLT loses the square at this size). Prints coefficient counts, KLT's measured / expected peak to peak
-/// for both, and their outputs' difference.
+/// f64 reference with the CLI's default bank (half-octave, K = 8, depth auto) and with
+/// its one-sided crops, α = 0 to 12 (beyond it KLT loses the square at this size). Prints
+/// coefficient counts, KLT's measured / expected peak to peak for both, and their outputs'
+/// difference.
 #[test]
 #[ignore = "≈ 30 s of CPU f64: make test-long"]
 fn one_sided_crops_against_symmetric_on_the_square() {
@@ -129,7 +130,12 @@ fn one_sided_crops_against_symmetric_on_the_square() {
                 .collect()
         })
         .collect();
-    let spec = MagnifyParams::new(0.0, (4.0, 6.0), sp.fps).pyramid;
+    // The CLI's default bank: half-octave, K = 8, depth auto (the library's default depth is
+    // the reference rule; auto goes up to two octaves deeper, where crops are smallest).
+    let spec = PyramidSpec {
+        depth: Depth::Auto,
+        ..MagnifyParams::new(0.0, (4.0, 6.0), sp.fps).pyramid
+    };
     let sym = FilterBank::new(h, w, &spec).unwrap();
     let one = one_sided(&sym);
     let (ns, no) = (sym.band_coefficients(), one.band_coefficients());
