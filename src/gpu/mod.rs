@@ -13,10 +13,11 @@
 //! discrete > integrated > virtual > CPU (lavapipe) > other; `WGPU_ADAPTER_NAME` picks the first
 //! adapter whose name contains the given text (case-insensitive) and is an error if none does.
 
+use std::cell::RefCell;
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::{mpsc, Arc, Mutex, OnceLock};
 
 use serde::Serialize;
 
@@ -285,11 +286,27 @@ impl GpuBuffer {
     }
 }
 
+/// A kernel's compute pipeline: built, or being built on the build pool
+/// ([`Gpu::parallel_builds`]); the error text where the driver refused it.
+type PipelineSlot = Arc<OnceLock<std::result::Result<wgpu::ComputePipeline, String>>>;
+
+/// A pipeline build handed to the build pool.
+type BuildJob = Box<dyn FnOnce() + Send>;
+
+/// A kernel whose pipeline is on the build pool: label, pipeline, cache key.
+type Deferred = (String, PipelineSlot, Option<KernelSource>);
+
+thread_local! {
+    /// The kernels whose pipelines this thread's open [`Gpu::parallel_builds`] handed to the
+    /// build pool; `None` outside one.
+    static DEFERRED: RefCell<Option<Vec<Deferred>>> = const { RefCell::new(None) };
+}
+
 /// One compute pipeline and the layout of its bindings.
 #[derive(Debug)]
 pub struct Kernel {
     label: String,
-    pipeline: wgpu::ComputePipeline,
+    pipeline: PipelineSlot,
     layout: wgpu::BindGroupLayout,
     accesses: Vec<Access>,
     /// Binding names (kernels built from a [`KernelSource`]; empty for positional ones).
@@ -527,8 +544,11 @@ pub struct Gpu {
     options: GpuOptions,
     kernels: Mutex<HashMap<KernelSource, Arc<Kernel>>>,
     pipeline_cache: Option<wgpu::PipelineCache>,
-    /// Kernels built and the seconds spent building them (pipeline set-up).
-    built: Mutex<(usize, f64)>,
+    /// Kernels built and the seconds spent building them (pipeline set-up; summed over the
+    /// build pool's threads).
+    built: Arc<Mutex<(usize, f64)>>,
+    /// The build pool's queue (threads started at the first [`Gpu::parallel_builds`]).
+    pool: OnceLock<Option<mpsc::Sender<BuildJob>>>,
 }
 
 impl std::fmt::Debug for Gpu {
@@ -708,7 +728,8 @@ impl Gpu {
             options,
             kernels: Mutex::new(HashMap::new()),
             pipeline_cache,
-            built: Mutex::new((0, 0.0)),
+            built: Arc::new(Mutex::new((0, 0.0))),
+            pool: OnceLock::new(),
         })
     }
 
@@ -772,7 +793,8 @@ impl Gpu {
         v
     }
 
-    /// Kernels built so far and the wall time spent building them, s (pipeline set-up).
+    /// Kernels built so far and the time spent building them, s (pipeline set-up; summed over
+    /// threads where [`Gpu::parallel_builds`] built them side by side).
     pub fn pipeline_setup(&self) -> (usize, f64) {
         *self.built.lock().expect("build stats")
     }
@@ -788,7 +810,7 @@ impl Gpu {
             crate::shaders::check_bindings(src).map_err(Error::gpu)?;
         }
         let accesses: Vec<Access> = src.bindings.iter().map(|b| b.access).collect();
-        let mut k = self.kernel(&src.label, &wgsl, &accesses)?;
+        let mut k = self.build_kernel(&src.label, &wgsl, &accesses, Some(src))?;
         k.names = src.bindings.iter().map(|b| b.name.clone()).collect();
         let k = Arc::new(k);
         self.kernels
@@ -939,6 +961,19 @@ impl Gpu {
     /// Build a compute kernel from WGSL `source` (entry point `main`) whose bindings
     /// `0..accesses.len()` of group 0 have the given access modes.
     pub fn kernel(&self, label: &str, source: &str, accesses: &[Access]) -> Result<Kernel> {
+        self.build_kernel(label, source, accesses, None)
+    }
+
+    /// [`Gpu::kernel`]; inside [`Gpu::parallel_builds`] the pipeline is handed to the build
+    /// pool (the shader module and the layouts are made here, so WGSL errors still come back at
+    /// once) and `key` is dropped from the kernel cache if the pipeline fails.
+    fn build_kernel(
+        &self,
+        label: &str,
+        source: &str,
+        accesses: &[Access],
+        key: Option<&KernelSource>,
+    ) -> Result<Kernel> {
         let t0 = std::time::Instant::now();
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module = self
@@ -978,34 +1013,145 @@ impl Gpu {
                 bind_group_layouts: &[Some(&layout)],
                 immediate_size: 0,
             });
-        let pipeline = self
-            .device
-            .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(label),
-                layout: Some(&pipeline_layout),
-                module: &module,
-                entry_point: Some("main"),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &[],
-                    zero_initialize_workgroup_memory: false,
-                },
-                cache: self.pipeline_cache.as_ref(),
-            });
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(Error::gpu(format!("kernel {label} failed to build: {e}")));
         }
-        {
-            let mut b = self.built.lock().expect("build stats");
-            b.0 += 1;
-            b.1 += t0.elapsed().as_secs_f64();
+        let made = t0.elapsed().as_secs_f64();
+        let slot: PipelineSlot = Arc::new(OnceLock::new());
+        let build = {
+            let device = self.device.clone();
+            let cache = self.pipeline_cache.clone();
+            let built = self.built.clone();
+            let slot = slot.clone();
+            let label = label.to_string();
+            move || {
+                let t = std::time::Instant::now();
+                let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+                let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some(&label),
+                    layout: Some(&pipeline_layout),
+                    module: &module,
+                    entry_point: Some("main"),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &[],
+                        zero_initialize_workgroup_memory: false,
+                    },
+                    cache: cache.as_ref(),
+                });
+                let result = match pollster::block_on(scope.pop()) {
+                    Some(e) => Err(e.to_string()),
+                    None => Ok(pipeline),
+                };
+                {
+                    let mut b = built.lock().expect("build stats");
+                    b.0 += 1;
+                    b.1 += made + t.elapsed().as_secs_f64();
+                }
+                let _ = slot.set(result);
+            }
+        };
+        let deferred = DEFERRED.with(|d| d.borrow().is_some());
+        match self.pool().filter(|_| deferred) {
+            Some(pool) => {
+                DEFERRED.with(|d| {
+                    if let Some(v) = d.borrow_mut().as_mut() {
+                        v.push((label.to_string(), slot.clone(), key.cloned()));
+                    }
+                });
+                if let Err(mpsc::SendError(job)) = pool.send(Box::new(build)) {
+                    job();
+                }
+            }
+            None => {
+                build();
+                if let Some(Err(e)) = slot.get() {
+                    return Err(Error::gpu(format!("kernel {label} failed to build: {e}")));
+                }
+            }
         }
         Ok(Kernel {
             label: label.to_string(),
-            pipeline,
+            pipeline: slot,
             layout,
             accesses: accesses.to_vec(),
             names: Vec::new(),
         })
+    }
+
+    /// The build pool: one thread per core (at most 8), started on first use; `None` where no
+    /// thread could be started (pipelines are then built on the caller's thread).
+    fn pool(&self) -> Option<&mpsc::Sender<BuildJob>> {
+        self.pool
+            .get_or_init(|| {
+                let (tx, rx) = mpsc::channel::<BuildJob>();
+                let rx = Arc::new(Mutex::new(rx));
+                let n = std::thread::available_parallelism()
+                    .map(|n| n.get())
+                    .unwrap_or(1)
+                    .clamp(1, 8);
+                let mut started = 0;
+                for i in 0..n {
+                    let rx = rx.clone();
+                    let spawned = std::thread::Builder::new()
+                        .name(format!("phasemag-build-{i}"))
+                        .spawn(move || loop {
+                            let job = rx.lock().expect("build queue").recv();
+                            match job {
+                                Ok(job) => job(),
+                                Err(_) => break,
+                            }
+                        });
+                    started += spawned.is_ok() as usize;
+                }
+                (started > 0).then_some(tx)
+            })
+            .as_ref()
+    }
+
+    /// Run `f`, building the pipelines of the kernels it creates side by side on the build pool
+    /// (one thread per core) instead of one after another; returns when every one of them is
+    /// built, with `f`'s error or else the first build error (a kernel whose pipeline failed is
+    /// not kept in the cache). A dispatch inside `f` waits for its own kernel. Nested calls
+    /// join the outermost. Outside it, kernels are built on the caller's thread.
+    pub fn parallel_builds<T>(&self, f: impl FnOnce() -> Result<T>) -> Result<T> {
+        let outermost = DEFERRED.with(|d| {
+            let mut d = d.borrow_mut();
+            let open = d.is_none();
+            if open {
+                *d = Some(Vec::new());
+            }
+            open
+        });
+        if !outermost {
+            return f();
+        }
+        /// Closes the scope if `f` panics.
+        struct Close;
+        impl Drop for Close {
+            fn drop(&mut self) {
+                DEFERRED.with(|d| *d.borrow_mut() = None);
+            }
+        }
+        let close = Close;
+        let result = f();
+        let pending = DEFERRED.with(|d| d.borrow_mut().take()).unwrap_or_default();
+        drop(close);
+        let mut failed = None;
+        for (label, slot, key) in pending {
+            if let Err(e) = slot.wait() {
+                if let Some(k) = key {
+                    self.kernels.lock().expect("kernel cache").remove(&k);
+                }
+                failed.get_or_insert_with(|| {
+                    Error::gpu(format!("kernel {label} failed to build: {e}"))
+                });
+            }
+        }
+        let value = result?;
+        match failed {
+            Some(e) => Err(e),
+            None => Ok(value),
+        }
     }
 
     /// Bind buffers to a kernel's slots (one per declared access, in order).
@@ -1060,6 +1206,12 @@ impl Gpu {
     }
 
     fn record(&self, batch: &Batch<'_>, timed: bool) -> (wgpu::CommandEncoder, Vec<String>) {
+        // Kernels still on the build pool are waited for before the encoder exists.
+        for op in &batch.ops {
+            if let Op::Dispatch { kernel, .. } = op {
+                let _ = kernel.pipeline.wait();
+            }
+        }
         let mut enc = self
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
@@ -1125,9 +1277,14 @@ impl Gpu {
                                 groups,
                                 ..
                             } => {
-                                pass.set_pipeline(&kernel.pipeline);
-                                pass.set_bind_group(0, &bindings.group, &[]);
-                                pass.dispatch_workgroups(groups[0], groups[1], groups[2]);
+                                // Waits for a kernel still on the build pool. One that
+                                // failed there is skipped: its Gpu::parallel_builds returns
+                                // the error, so nothing it computed is handed out.
+                                if let Ok(pipeline) = kernel.pipeline.wait() {
+                                    pass.set_pipeline(pipeline);
+                                    pass.set_bind_group(0, &bindings.group, &[]);
+                                    pass.dispatch_workgroups(groups[0], groups[1], groups[2]);
+                                }
                                 i += 1;
                                 if self.options.time_dispatches && timed {
                                     break;

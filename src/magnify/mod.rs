@@ -335,6 +335,17 @@ impl Magnifier {
         active: Option<Vec<bool>>,
         with_residual: bool,
     ) -> Result<Magnifier> {
+        // The kernels' pipelines build side by side while the buffers are made.
+        gpu.parallel_builds(|| Self::build(gpu, fft, plan, active, with_residual))
+    }
+
+    fn build(
+        gpu: &Gpu,
+        fft: &FftEngine,
+        plan: MagnifyPlan,
+        active: Option<Vec<bool>>,
+        with_residual: bool,
+    ) -> Result<Magnifier> {
         let params = plan.params.clone();
         let n_groups = plan.groups.len();
         let active = active.unwrap_or_else(|| vec![true; n_groups]);
