@@ -162,12 +162,7 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
             h: (sp.box_size - 8.0) as usize,
         }
     } else {
-        Roi {
-            x: (cx - half - reach - 8.0) as usize,
-            y: (cy - half - 8.0) as usize,
-            w: (sp.box_size + 2.0 * reach + 16.0) as usize,
-            h: (sp.box_size + 16.0) as usize,
-        }
+        crate::common::square_path_roi(sp, reach)
     };
     let opts = TrackerOptions {
         roi: Some(roi),

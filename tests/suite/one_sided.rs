@@ -13,7 +13,7 @@ use phasemag::fft::next_fast_len;
 use phasemag::frame::Frame;
 use phasemag::magnify::MagnifyParams;
 use phasemag::pyramid::{Crop, Depth, FilterBank, PyramidSpec};
-use phasemag::track::{make_tracker, Roi, TrackerKind, TrackerOptions};
+use phasemag::track::{make_tracker, TrackerKind, TrackerOptions};
 use phasemag::video::synth::{render_frame, SynthParams};
 
 use crate::common::cpu_ref::{magnify_clip, rel_l2, Params};
@@ -73,16 +73,8 @@ fn one_sided(bank: &FilterBank) -> FilterBank {
 /// mass, so a centroid would see mostly the unmagnified residual).
 fn klt_p2p(frames: &[Vec<f64>], sp: &SynthParams, reach: f64) -> f64 {
     let (h, w) = (sp.height, sp.width);
-    let half = sp.box_size / 2.0;
-    let (cx, cy) = (w as f64 / 2.0, h as f64 / 2.0);
-    let roi = Roi {
-        x: (cx - half - reach - 8.0) as usize,
-        y: (cy - half - 8.0) as usize,
-        w: (sp.box_size + 2.0 * reach + 16.0) as usize,
-        h: (sp.box_size + 16.0) as usize,
-    };
     let opts = TrackerOptions {
-        roi: Some(roi),
+        roi: Some(crate::common::square_path_roi(sp, reach)),
         ..Default::default()
     };
     let frame = |f: &Vec<f64>| Frame {

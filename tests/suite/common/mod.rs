@@ -60,3 +60,20 @@ pub fn rel_l2(a: &[[f32; 2]], b: &[rustfft::num_complex::Complex64]) -> f64 {
 
 /// CPU f64 reference of the whole magnification method (the GPU test oracle).
 pub mod cpu_ref;
+
+/// The ROI around the synthetic square's path: the square at rest grown by `reach` px along x
+/// (half the largest peak-to-peak motion to be tracked) and 8 px on every side, so a tracker
+/// sees its edges at every frame.
+pub fn square_path_roi(
+    sp: &phasemag::video::synth::SynthParams,
+    reach: f64,
+) -> phasemag::track::Roi {
+    let half = sp.box_size / 2.0;
+    let (cx, cy) = (sp.width as f64 / 2.0, sp.height as f64 / 2.0);
+    phasemag::track::Roi {
+        x: (cx - half - reach - 8.0) as usize,
+        y: (cy - half - 8.0) as usize,
+        w: (sp.box_size + 2.0 * reach + 16.0) as usize,
+        h: (sp.box_size + 16.0) as usize,
+    }
+}
