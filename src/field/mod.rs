@@ -9,7 +9,9 @@
 //! group has computed every band pixel's phase slopes once (`shaders/phase_grad.wgsl`; the
 //! windows overlap and share them). Two levels are used,
 //! coarse to fine: the level above the measurement level `L` gives a prior (it follows motions
-//! of more than a band pixel), then two solves at level `L` refine it.
+//! of more than a band pixel), then two solves at level `L` refine it. With warped windows
+//! ([`FieldOptions::warped`]) the first two solves read the current band with a two-tap
+//! Lanczos kernel ([`PREDICTOR_LOBES`]) and the last with eight taps ([`LANCZOS_LOBES`]).
 //!
 //! * **Structure and masking.** A point's structure is the RMS local amplitude `A = √(Σ w / n)`
 //!   of level `L`'s bands over its window in the reference frame (`w = |c|²`, fraction of full
@@ -67,17 +69,35 @@ pub const AMPLITUDE_FLOOR: f64 = 2e-3;
 /// ... or below this fraction of the largest point's.
 pub const AMPLITUDE_FRACTION: f64 = 0.1;
 
+/// Lobes of the warped read's Lanczos kernel (taps per axis: twice as many). On the full-size
+/// flat Table 1 square the field's RMS error was 0.0221 px with 3 lobes, 0.0159 px with 4 and
+/// 0.0157 px with 6 (docs/performance.md). Only a frame's last solve reads this way.
+pub const LANCZOS_LOBES: u32 = 4;
+
+/// Lobes of the warped read in the solves before the last (coarse prior, first refinement):
+/// they only bring the estimate near the solution, which the last solve's residual, read with
+/// [`LANCZOS_LOBES`] at the estimate, then fixes to second order in what is left. A fourth of
+/// the taps per axis.
+pub const PREDICTOR_LOBES: u32 = 1;
+
 /// The field kernel (`shaders/phase_field.wgsl`); `warped` reads the current band at the
-/// window moved by the estimate's whole band pixels ([`FieldOptions::warped`]).
-pub fn kernel_source(warped: bool) -> KernelSource {
+/// window moved by the estimate ([`FieldOptions::warped`]) with a Lanczos kernel of `lobes`
+/// lobes (ignored when not warped).
+pub fn kernel_source(warped: bool, lobes: u32) -> KernelSource {
+    let lobes = lobes.max(1);
     KernelSource {
         label: if warped {
-            "phase field (warped)".into()
+            format!("phase field (warped, Lanczos-{lobes})")
         } else {
             "phase field".into()
         },
         body: shaders::compose(
-            &[Const::U32("WG", WG), Const::Bool("WARPED", warped)],
+            &[
+                Const::U32("WG", WG),
+                Const::Bool("WARPED", warped),
+                Const::U32("HALF", lobes),
+                Const::U32("TAPS", 2 * lobes),
+            ],
             &[
                 shaders::COMPLEX,
                 shaders::FIELD_PARAMS,
@@ -90,6 +110,7 @@ pub fn kernel_source(warped: bool) -> KernelSource {
             BindingDecl::new("slopes", "array<vec2<f32>>", Access::Read),
             BindingDecl::new("ref_slopes", "array<vec2<f32>>", Access::Read),
             BindingDecl::new("pts", "array<vec4<f32>>", Access::Read),
+            BindingDecl::new("carriers", "array<vec2<f32>>", Access::Read),
             BindingDecl::new("sums", "array<f32>", Access::ReadWrite),
             BindingDecl::new("fp", "FieldParams", Access::Uniform),
         ],
@@ -123,8 +144,11 @@ pub struct FieldOptions {
     pub level: Option<usize>,
     /// Pyramid (octave, 4 orientations).
     pub pyramid: PyramidSpec,
-    /// Read the current band at each window moved by the estimate's whole band pixels, so the
-    /// first-order phase model covers at most half a band pixel (false: at the window itself).
+    /// Read the current band at each window moved by the estimate (fractional band px, by
+    /// Lanczos interpolation of the band demodulated by its carrier, [`band_carrier`]), so the
+    /// residual is measured at the estimate and the first-order phase model only sets the
+    /// solver's slope (false: read at the window itself, the model spanning the whole
+    /// displacement).
     /// Lagrangian magnification sets it: magnified motion is tens of pixels and the field's
     /// bias at a few pixels of motion shows. `modes` keeps it off: its motions are small, and
     /// on noise the moved windows follow their own error.
@@ -230,6 +254,8 @@ struct FieldGroup {
     params: GpuBuffer,
     sums: GpuBuffer,
     bind: Bindings,
+    /// The same buffers bound to the predictor kernel (warped fields).
+    pred_bind: Option<Bindings>,
     /// The group's index in the pyramid.
     index: usize,
     /// The current frame's phase slopes from its coefficients (once per frame; made for the
@@ -240,7 +266,28 @@ struct FieldGroup {
     grid: [u32; 3],
     refc: GpuBuffer,
     ref_slopes: GpuBuffer,
+    carriers: GpuBuffer,
     _slopes: Option<GpuBuffer>,
+}
+
+/// A band's carrier: the centroid of its squared gains over its crop, `(x, y)` rad per band px
+/// (the crop's own sampling; its IFFT puts centred column `j` at `2π (j − W/2) / W`).
+pub fn band_carrier(band: &crate::pyramid::BandFilter) -> [f64; 2] {
+    let (h, w) = (band.crop.height, band.crop.width);
+    let (mut sx, mut sy, mut s) = (0.0, 0.0, 0.0);
+    for i in 0..h {
+        for j in 0..w {
+            let g2 = band.filter[i * w + j].powi(2);
+            sx += g2 * 2.0 * std::f64::consts::PI * (j as f64 - (w / 2) as f64) / w as f64;
+            sy += g2 * 2.0 * std::f64::consts::PI * (i as f64 - (h / 2) as f64) / h as f64;
+            s += g2;
+        }
+    }
+    if s > 0.0 {
+        [sx / s, sy / s]
+    } else {
+        [0.0; 2]
+    }
 }
 
 /// Per-component confidence from a point's information matrix `[Σw gx², Σw gx gy, Σw gy²]`:
@@ -264,6 +311,8 @@ pub struct PhaseField<'g> {
     gpu: &'g Gpu,
     meter: PhaseMeter,
     kernel: Arc<Kernel>,
+    /// The warped solves before the last ([`PREDICTOR_LOBES`]); `None` when not warped.
+    predictor: Option<Arc<Kernel>>,
     slopes_kernel: Arc<Kernel>,
     groups: Vec<FieldGroup>,
     pts: GpuBuffer,
@@ -305,7 +354,20 @@ impl<'g> PhaseField<'g> {
             }
         }
         let meter = PhaseMeter::new(gpu, fft, h, w, &opts.pyramid)?;
-        let kernel = gpu.kernel_from(&kernel_source(opts.warped))?;
+        let kernel = gpu.kernel_from(&kernel_source(opts.warped, LANCZOS_LOBES))?;
+        // The reference against itself (structure and level): at zero displacement a warped
+        // read is the plain one, so the plain kernel serves (the interpolation's taps would
+        // be spent on every level and point).
+        let survey = if opts.warped {
+            gpu.kernel_from(&kernel_source(false, 1))?
+        } else {
+            kernel.clone()
+        };
+        let predictor = if opts.warped {
+            Some(gpu.kernel_from(&kernel_source(true, PREDICTOR_LOBES))?)
+        } else {
+            None
+        };
         let slopes_kernel = gpu.kernel_from(&slopes_kernel_source())?;
         meter.build(gpu, reference);
         let n = points.len();
@@ -337,6 +399,15 @@ impl<'g> PhaseField<'g> {
                 ry: (opts.radius * sy).max(1.0) as f32,
             };
             let params = gpu.buffer_from("field params", &[fp])?;
+            let carriers: Vec<[f32; 2]> = shape
+                .bands
+                .iter()
+                .map(|&k| {
+                    let c = band_carrier(&meter.bank().bands[k]);
+                    [c[0] as f32, c[1] as f32]
+                })
+                .collect();
+            let carriers = gpu.buffer_from("field carriers", &carriers)?;
             let sums = gpu.buffer("field sums", (n * shape.count() * SUMS * 4) as u64)?;
             // The reference's slopes, once. The pass below measures the reference against
             // itself, so they are the current image's slopes too.
@@ -354,13 +425,14 @@ impl<'g> PhaseField<'g> {
             sb.dispatch(&slopes_kernel, &ref_bind, slopes_grid);
             gpu.submit(&sb);
             let bind = gpu.bind_named(
-                &kernel,
+                &survey,
                 &[
                     ("coef", coef.into()),
                     ("refc", (&refc).into()),
                     ("slopes", (&ref_slopes).into()),
                     ("ref_slopes", (&ref_slopes).into()),
                     ("pts", (&pts).into()),
+                    ("carriers", (&carriers).into()),
                     ("sums", (&sums).into()),
                     ("fp", (&params).into()),
                 ],
@@ -372,6 +444,7 @@ impl<'g> PhaseField<'g> {
                 params,
                 sums,
                 bind,
+                pred_bind: None,
                 index: g,
                 slopes_bind: None,
                 slopes_grid,
@@ -379,6 +452,7 @@ impl<'g> PhaseField<'g> {
                 grid,
                 refc,
                 ref_slopes,
+                carriers,
                 _slopes: None,
             });
         }
@@ -389,7 +463,7 @@ impl<'g> PhaseField<'g> {
         let mut npx = vec![vec![0.0f64; n]; levels];
         let mut b = Batch::new();
         for g in &groups {
-            b.dispatch(&kernel, &g.bind, g.grid);
+            b.dispatch(&survey, &g.bind, g.grid);
         }
         gpu.submit(&b);
         for g in &groups {
@@ -463,24 +537,28 @@ impl<'g> PhaseField<'g> {
                     ("fp", (&g.params).into()),
                 ],
             )?);
-            g.bind = gpu.bind_named(
-                &kernel,
-                &[
-                    ("coef", coef.into()),
-                    ("refc", (&g.refc).into()),
-                    ("slopes", (&slopes).into()),
-                    ("ref_slopes", (&g.ref_slopes).into()),
-                    ("pts", (&pts).into()),
-                    ("sums", (&g.sums).into()),
-                    ("fp", (&g.params).into()),
-                ],
-            )?;
+            let entries = [
+                ("coef", coef.into()),
+                ("refc", (&g.refc).into()),
+                ("slopes", (&slopes).into()),
+                ("ref_slopes", (&g.ref_slopes).into()),
+                ("pts", (&pts).into()),
+                ("carriers", (&g.carriers).into()),
+                ("sums", (&g.sums).into()),
+                ("fp", (&g.params).into()),
+            ];
+            g.bind = gpu.bind_named(&kernel, &entries)?;
+            g.pred_bind = match &predictor {
+                Some(k) => Some(gpu.bind_named(k, &entries)?),
+                None => None,
+            };
             g._slopes = Some(slopes);
         }
         Ok(PhaseField {
             gpu,
             meter,
             kernel,
+            predictor,
             slopes_kernel,
             groups,
             pts,
@@ -519,7 +597,9 @@ impl<'g> PhaseField<'g> {
         self.frames = 0;
     }
 
-    fn sums(&self, groups: &[&FieldGroup], est: &[[f64; 2]]) -> Result<Vec<[f64; 5]>> {
+    /// One solve's sums over `groups` at the estimates `est`; `last` reads with the final
+    /// kernel, otherwise with the predictor where there is one.
+    fn sums(&self, groups: &[&FieldGroup], est: &[[f64; 2]], last: bool) -> Result<Vec<[f64; 5]>> {
         let host: Vec<[f32; 4]> = self
             .active
             .iter()
@@ -532,7 +612,10 @@ impl<'g> PhaseField<'g> {
         self.gpu.write(&self.pts, 0, &host);
         let mut b = Batch::new();
         for g in groups {
-            b.dispatch(&self.kernel, &g.bind, g.grid);
+            match (&self.predictor, &g.pred_bind, last) {
+                (Some(k), Some(bind), false) => b.dispatch(k, bind, g.grid),
+                _ => b.dispatch(&self.kernel, &g.bind, g.grid),
+            };
         }
         self.gpu.submit(&b);
         let na = self.active.len();
@@ -600,11 +683,12 @@ impl<'g> PhaseField<'g> {
             .filter(|g| g.level == self.level)
             .collect();
         let mut info = vec![[0.0f64; 3]; est.len()];
-        for stage in [&coarse, &fine, &fine] {
+        // Coarse prior and a first refinement with the predictor, then the last solve.
+        for (k, stage) in [&coarse, &fine, &fine].into_iter().enumerate() {
             if stage.is_empty() {
                 continue;
             }
-            let m = self.sums(stage, &est)?;
+            let m = self.sums(stage, &est, k == 2)?;
             for ((e, m), i) in est.iter_mut().zip(m).zip(info.iter_mut()) {
                 *i = [m[0], m[1], m[2]];
                 if let Some(d) = crate::track::phase::solve(m, (e[0], e[1])) {

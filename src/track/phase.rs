@@ -106,6 +106,7 @@ pub fn kernel_source() -> KernelSource {
 /// trackers of the same frame size (each keeps only its reference bands).
 pub struct PhaseMeter {
     pyr: GpuPyramid,
+    bank: FilterBank,
     kernel: Arc<Kernel>,
 }
 
@@ -121,7 +122,12 @@ impl PhaseMeter {
         let bank = FilterBank::new(height, width, pyramid)?;
         let pyr = GpuPyramid::new(gpu, fft, &bank, false, None)?;
         let kernel = gpu.kernel_from(&kernel_source())?;
-        Ok(PhaseMeter { pyr, kernel })
+        Ok(PhaseMeter { pyr, bank, kernel })
+    }
+
+    /// The filters the pyramid applies.
+    pub fn bank(&self) -> &FilterBank {
+        &self.bank
     }
 
     /// The pyramid the meter builds.

@@ -129,6 +129,9 @@ struct Measured {
     p2p: Vec<(f64, f64)>,
     /// RMS field error at the top-half-confidence nodes whose window sees one motion, px.
     field_rms: f64,
+    /// The same beyond the band's spatial reach of the motion boundary (the window and three
+    /// wavelengths, `radius + 3 · 4 · 2^L` px), px; equal to `field_rms` on a flat background.
+    far_rms: f64,
     /// RMS error of the filled field at masked nodes inside the square, px.
     filled_rms: f64,
 }
@@ -177,6 +180,7 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
     let mut trackers: Vec<Vec<Box<dyn phasemag::track::Tracker>>> = Vec::new();
     let mut hist = vec![(Vec::new(), Vec::new()); alphas.len()];
     let (mut e2, mut n2, mut f2, mut m2) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    let (mut x2, mut nx) = (0.0f64, 0.0f64);
     for t in 0..sp.frames {
         let f = src.read_frame(t).unwrap();
         let outs = lag.push(t, &f).unwrap();
@@ -213,6 +217,11 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
             if let (true, Some(truth)) = (conf[k][0] >= median, truth) {
                 e2 += (u[k][0] - truth).powi(2);
                 n2 += 1.0;
+                let far = radius + 12.0 * (1u64 << lag.level()) as f64;
+                if !sp.background_texture || inside.abs() > far {
+                    x2 += (u[k][0] - truth).powi(2);
+                    nx += 1.0;
+                }
             }
             if conf[k] == [0.0; 2] && inside > radius {
                 f2 += (u[k][0] - d).powi(2);
@@ -226,6 +235,7 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
     Measured {
         p2p: hist.iter().map(|(k, c)| (p2p(k), p2p(c))).collect(),
         field_rms: (e2 / n2.max(1.0)).sqrt(),
+        far_rms: (x2 / nx.max(1.0)).sqrt(),
         filled_rms: (f2 / m2.max(1.0)).sqrt(),
     }
 }
@@ -253,7 +263,8 @@ fn lagrangian_magnifies_a_rigid_square_faithfully() {
         "flat: field RMS {:.4} px, filled {:.4} px, p2p {:?}",
         m.field_rms, m.filled_rms, m.p2p
     );
-    // Measured 0.017 px, and 0.016 px for the filled interior.
+    // Measured 0.0136 px (0.017 when the current band was read at whole band pixels), and
+    // 0.0137 px for the filled interior.
     assert!(m.field_rms < 0.02, "field RMS error {} px", m.field_rms);
     assert!(
         m.filled_rms < 0.03,
@@ -284,15 +295,21 @@ fn lagrangian_on_textured_background_streams_with_butterworth() {
     let alphas = [0.0, 10.0];
     let ideal = run_lagrangian(&sp, &alphas, Temporal::Ideal);
     eprintln!(
-        "textured: field RMS {:.4} px, p2p {:?}",
-        ideal.field_rms, ideal.p2p
+        "textured: field RMS {:.4} px, beyond the band's reach {:.4} px, p2p {:?}",
+        ideal.field_rms, ideal.far_rms, ideal.p2p
     );
-    // Measured 0.024 px: background windows within about two wavelengths of the square's
-    // strong edge follow a part of its motion.
+    // Measured 0.024 px: background windows within about three wavelengths of the square's
+    // strong edge follow a part of its motion (the band's filters reach that far). Beyond
+    // that reach 0.0024 px.
     assert!(
         ideal.field_rms < 0.08,
         "field RMS error {} px",
         ideal.field_rms
+    );
+    assert!(
+        ideal.far_rms < 0.02,
+        "field RMS error beyond the band's reach {} px",
+        ideal.far_rms
     );
     let want = sp.p2p + 10.0 * inband(&sp);
     // Inside a textured object on a textured background only KLT applies (a centroid needs
@@ -484,10 +501,12 @@ fn lagrangian_butterworth_shard_matches_the_whole_run() {
 /// on a textured background, 5.8 px at 5 Hz, 125 frames), where the motion spans band pixels at
 /// the measurement level and the warped windows matter; at the top-half-confidence nodes whose
 /// window and one wavelength see one motion, as in the small test. Measured 0.040 px: the
-/// issue's 0.02 is not met here. The error sits at the motion boundary: background nodes 8-40 px
-/// outside the square follow 0.2-1.9 px RMS of its motion (the window and the band's filters
-/// reach about three wavelengths, 48 px at level 2), inside 24-88 px from its edge 0.012-0.024
-/// px. The bound guards against regressions. ≈ 2 minutes on lavapipe: `make test-long`.
+/// issue's 0.02 is not met at every such node. The error sits at the motion boundary:
+/// background nodes 32-40 px outside the square follow 0.25 px RMS of its motion, 40-48 px
+/// 0.062, 48-56 px 0.033, 56-64 px 0.013 (the band's filters reach about three wavelengths,
+/// 48 px at level 2, beyond the window's 16); inside the square 0.004 px at every distance,
+/// the background beyond 64 px ≤ 0.009 px. Beyond the window and three wavelengths of the
+/// boundary the RMS is 0.0025 px, asserted within 0.02. ≈ 2.5 minutes on lavapipe: `make test-long`.
 #[test]
 #[ignore = "the full-size clip takes ≈ 2 minutes on lavapipe: make test-long"]
 fn lagrangian_field_on_the_full_size_textured_clip() {
@@ -500,15 +519,26 @@ fn lagrangian_field_on_the_full_size_textured_clip() {
         ..SynthParams::default()
     };
     let m = run_lagrangian(&sp, &[0.0], Temporal::Ideal);
-    eprintln!("full-size textured: field RMS {:.4} px", m.field_rms);
+    eprintln!(
+        "full-size textured: field RMS {:.4} px, beyond the band's reach {:.4} px",
+        m.field_rms, m.far_rms
+    );
     assert!(m.field_rms < 0.05, "field RMS error {} px", m.field_rms);
+    assert!(
+        m.far_rms < 0.02,
+        "field RMS error beyond the band's reach {} px",
+        m.far_rms
+    );
 }
 
 /// The same on the full-size flat Table 1 clip (the square on a flat background, 5.8 px of
 /// motion against the small clip's 1.74): every node with structure sees the square's edges.
-/// Measured 0.031 px at the top-half-confidence nodes (the small clip: 0.017), the filled
-/// interior 0.020 px: the 0.02 is not met at full size. The bounds guard against
-/// regressions. ≈ 1.5 minutes on lavapipe: `make test-long`.
+/// Measured 0.0159 px at the top-half-confidence nodes (the small clip: 0.0136), the filled
+/// interior 0.0053 px. Reading the current band at whole band pixels, as before, gave 0.031 and
+/// 0.020 px; Catmull-Rom demodulated by the local frequency 0.0265, Lanczos-3 demodulated by
+/// the band's carrier 0.0221, Lanczos-4 0.0159, Lanczos-6 0.0157 (what is left sits 16-32 px
+/// from the edges, 0.018-0.027 px, and a Gaussian pre-blur of σ = 1 px does not remove it, so
+/// it is not the rendering's aliasing). ≈ 1.5 minutes on lavapipe: `make test-long`.
 #[test]
 #[ignore = "the full-size clip takes ≈ 2 minutes on lavapipe: make test-long"]
 fn lagrangian_field_on_the_full_size_flat_clip() {
@@ -520,6 +550,6 @@ fn lagrangian_field_on_the_full_size_flat_clip() {
         "full-size flat: field RMS {:.4} px, filled {:.4} px",
         m.field_rms, m.filled_rms
     );
-    assert!(m.field_rms < 0.04, "field RMS error {} px", m.field_rms);
-    assert!(m.filled_rms < 0.03, "filled RMS error {} px", m.filled_rms);
+    assert!(m.field_rms < 0.02, "field RMS error {} px", m.field_rms);
+    assert!(m.filled_rms < 0.01, "filled RMS error {} px", m.filled_rms);
 }

@@ -429,3 +429,50 @@ fn computed_gains_match_the_f64_bank() {
     }
     eprintln!("computed gains: {checked} elements, worst |error| {worst:.2e}");
 }
+
+/// The displacement field's band carriers (`field::band_carrier`, what its warped read
+/// demodulates by) sit inside their bands: at the crop element nearest the carrier the gain is
+/// at least half the band's peak, for every band of the octave bank the field uses at
+/// 1000×500 and 640×40 (the real beam's size), and the carrier's radius is within a factor 1.5
+/// of the band's radial centre (rad per band px).
+#[test]
+fn field_carriers_lie_inside_their_bands() {
+    for (h, w) in [(500usize, 1000usize), (40, 640)] {
+        let bank = FilterBank::new(h, w, &PyramidSpec::new(Pyramid::Octave)).unwrap();
+        for b in &bank.bands {
+            let c = phasemag::field::band_carrier(b);
+            let (ch, cw) = (b.crop.height, b.crop.width);
+            let j = (c[0] * cw as f64 / (2.0 * PI)).round() as i64 + (cw / 2) as i64;
+            let i = (c[1] * ch as f64 / (2.0 * PI)).round() as i64 + (ch / 2) as i64;
+            assert!(
+                (0..ch as i64).contains(&i) && (0..cw as i64).contains(&j),
+                "{h}×{w} level {} orientation {}: carrier {c:?} outside the crop",
+                b.level,
+                b.orientation
+            );
+            let peak = b.filter.iter().cloned().fold(0.0, f64::max);
+            let at = b.filter[i as usize * cw + j as usize];
+            assert!(
+                at >= 0.5 * peak,
+                "{h}×{w} level {} orientation {}: gain {at} at the carrier, peak {peak}",
+                b.level,
+                b.orientation
+            );
+            // The radial centre in rad per band px along the carrier's direction.
+            let (ux, uy) = (c[0] / c[0].hypot(c[1]), c[1] / c[0].hypot(c[1]));
+            let centre = 2.0
+                * PI
+                * b.centre_frequency
+                * (ux * ux * (w as f64 / cw as f64).powi(2)
+                    + uy * uy * (h as f64 / ch as f64).powi(2))
+                .sqrt();
+            let r = c[0].hypot(c[1]);
+            assert!(
+                r > centre / 1.5 && r < centre * 1.5,
+                "{h}×{w} level {} orientation {}: carrier radius {r}, centre {centre}",
+                b.level,
+                b.orientation
+            );
+        }
+    }
+}

@@ -369,7 +369,14 @@ fn element_kernels_check() {
     check(&phasemag::pyramid::gpu::accumulate_kernel_source());
     check(&phasemag::track::phase::kernel_source());
     for warped in [false, true] {
-        check(&phasemag::field::kernel_source(warped));
+        check(&phasemag::field::kernel_source(
+            warped,
+            phasemag::field::LANCZOS_LOBES,
+        ));
+        check(&phasemag::field::kernel_source(
+            warped,
+            phasemag::field::PREDICTOR_LOBES,
+        ));
     }
     check(&phasemag::field::slopes_kernel_source());
 }
@@ -526,7 +533,7 @@ fn host_structs_match_wgsl() {
     );
     layout_matches!(
         phasemag::field::FieldParams,
-        phasemag::field::kernel_source(false).wgsl(),
+        phasemag::field::kernel_source(false, 1).wgsl(),
         [hb, wb, count, npts, sx, sy, rx, ry]
     );
     layout_matches!(

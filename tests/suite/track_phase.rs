@@ -155,6 +155,18 @@ fn weight(cr: [f64; 2], c: [f64; 2]) -> f64 {
     ((cr[0] * cr[0] + cr[1] * cr[1]) * (c[0] * c[0] + c[1] * c[1])).sqrt()
 }
 
+/// The Lanczos kernel of `a` lobes at offset `x` (taps), not normalised.
+fn lanczos(x: f64, a: f64) -> f64 {
+    if x.abs() < 1e-12 {
+        1.0
+    } else if x.abs() < a {
+        let px = std::f64::consts::PI * x;
+        a * px.sin() * (px / a).sin() / (px * px)
+    } else {
+        0.0
+    }
+}
+
 /// Add one pixel's terms to the five sums `(Σ w gx², Σ w gx gy, Σ w gy², Σ w gx r, Σ w gy r)`.
 fn add_sums(acc: &mut [f64], w: f64, gx: f64, gy: f64, r: f64) {
     acc[0] += w * gx * gx;
@@ -240,12 +252,15 @@ fn phase_tracker_kernel_matches_cpu() {
 /// The displacement field's kernels (`shaders/phase_grad.wgsl`, the two images' phase slopes,
 /// then `shaders/phase_field.wgsl`) against a CPU f64 twin of the six sums per (point, band
 /// image), on seeded random coefficients, plain and warped (the current band read at the
-/// window moved by the estimate's whole band pixels, modulo the size). Points lie near the
+/// window moved by the estimate, by Lanczos interpolation of the band demodulated by its
+/// carrier, modulo the size). Points lie near the
 /// borders too (the window is clamped), estimates span several band pixels. Tolerance: 1e-4
 /// of the largest magnitude of each sum over the items (f32 sums of ≤ 64 terms).
 #[test]
 fn field_kernel_matches_cpu() {
-    use phasemag::field::{kernel_source, slopes_kernel_source, FieldParams};
+    use phasemag::field::{
+        kernel_source, slopes_kernel_source, FieldParams, LANCZOS_LOBES, PREDICTOR_LOBES,
+    };
     use phasemag::gpu::Batch;
     let Some(g) = crate::common::gpu() else {
         return;
@@ -273,6 +288,8 @@ fn field_kernel_matches_cpu() {
         [17.2, 40.7, -0.9, -2.6],
         [45.0, 9.0, 5.5, 0.1],
     ];
+    // One carrier per band image, rad per band px.
+    let carriers: Vec<[f32; 2]> = vec![[1.3, -0.4], [-0.2, 2.1]];
     let fp = FieldParams {
         hb: hb as u32,
         wb: wb as u32,
@@ -283,11 +300,16 @@ fn field_kernel_matches_cpu() {
         rx: 3.0,
         ry: 2.5,
     };
-    for warped in [false, true] {
-        let kernel = g.kernel_from(&kernel_source(warped)).unwrap();
+    for (warped, lobes) in [
+        (false, LANCZOS_LOBES),
+        (true, LANCZOS_LOBES),
+        (true, PREDICTOR_LOBES),
+    ] {
+        let kernel = g.kernel_from(&kernel_source(warped, lobes)).unwrap();
         let bc = g.buffer_from("coef", &coef).unwrap();
         let br = g.buffer_from("refc", &refc).unwrap();
         let bp = g.buffer_from("pts", &pts).unwrap();
+        let bk = g.buffer_from("carriers", &carriers).unwrap();
         let bs = g
             .buffer("sums", (pts.len() * count * 6 * 4) as u64)
             .unwrap();
@@ -304,6 +326,7 @@ fn field_kernel_matches_cpu() {
                     ("slopes", (&sc).into()),
                     ("ref_slopes", (&sr).into()),
                     ("pts", (&bp).into()),
+                    ("carriers", (&bk).into()),
                     ("sums", (&bs).into()),
                     ("fp", (&bf).into()),
                 ],
@@ -344,35 +367,62 @@ fn field_kernel_matches_cpu() {
             };
             let (i0, i1) = clampi(cy - ry, cy + ry, hb);
             let (j0, j1) = clampi(cx - rx, cx + rx, wb);
-            let (ni, nj) = if warped {
-                (
-                    (pt[3] as f64 * sy).round() as i64,
-                    (pt[2] as f64 * sx).round() as i64,
-                )
-            } else {
-                (0, 0)
-            };
-            let rest = (pt[2] as f64 - nj as f64 / sx, pt[3] as f64 - ni as f64 / sy);
+            let db = (pt[2] as f64 * sx, pt[3] as f64 * sy);
             for img in 0..count {
                 let base = img * hb * wb;
-                let at = |i: usize, j: usize| base + (i % hb) * wb + (j % wb);
+                let at = |i: i64, j: i64| {
+                    base + i.rem_euclid(hb as i64) as usize * wb + j.rem_euclid(wb as i64) as usize
+                };
                 let acc = &mut want[p * count + img];
-                for i in i0..i1 {
-                    for j in j0..j1 {
-                        let ci = (i as i64 + ni).rem_euclid(hb as i64) as usize;
-                        let cj = (j as i64 + nj).rem_euclid(wb as i64) as usize;
-                        let (o, oc) = (at(i, j), at(ci, cj));
-                        let (cr, c) = (c64(&refc, o), c64(&coef, oc));
-                        let gx = 0.25
-                            * sx
-                            * (slopes(&refc, o, at(i, j + 1), at(i, j + wb - 1))
-                                + slopes(&coef, oc, at(ci, cj + 1), at(ci, cj + wb - 1)));
-                        let gy = 0.25
-                            * sy
-                            * (slopes(&refc, o, at(i + 1, j), at(i + hb - 1, j))
-                                + slopes(&coef, oc, at(ci + 1, cj), at(ci + hb - 1, cj)));
+                for i in i0 as i64..i1 as i64 {
+                    for j in j0 as i64..j1 as i64 {
+                        let o = at(i, j);
+                        let cr = c64(&refc, o);
+                        // The current image's pixel nearest to where it is read.
+                        let (ci, cj) = if warped {
+                            (
+                                (i as f64 + db.1).round() as i64,
+                                (j as f64 + db.0).round() as i64,
+                            )
+                        } else {
+                            (i, j)
+                        };
+                        let oc = at(ci, cj);
+                        let (cgx, cgy) = (
+                            slopes(&coef, oc, at(ci, cj + 1), at(ci, cj - 1)),
+                            slopes(&coef, oc, at(ci + 1, cj), at(ci - 1, cj)),
+                        );
+                        let gx = 0.25 * sx * (slopes(&refc, o, at(i, j + 1), at(i, j - 1)) + cgx);
+                        let gy = 0.25 * sy * (slopes(&refc, o, at(i + 1, j), at(i - 1, j)) + cgy);
+                        let (c, r) = if warped {
+                            // The current band at (j, i) + d: Lanczos taps of the band
+                            // demodulated by its carrier.
+                            let (qx, qy) = (j as f64 + db.0, i as f64 + db.1);
+                            let (x0, y0) = (qx.floor(), qy.floor());
+                            let (fx, fy) = (qx - x0, qy - y0);
+                            let k = carriers[img];
+                            let offsets = 1 - lobes as i64..=lobes as i64;
+                            let l = |x: f64| lanczos(x, lobes as f64);
+                            let nx: f64 = offsets.clone().map(|a| l(fx - a as f64)).sum();
+                            let ny: f64 = offsets.clone().map(|b| l(fy - b as f64)).sum();
+                            let mut sum = [0.0f64; 2];
+                            for b in offsets.clone() {
+                                for a in offsets.clone() {
+                                    let tap = c64(&coef, at(y0 as i64 + b, x0 as i64 + a));
+                                    let (ex, ey) = (fx - a as f64, fy - b as f64);
+                                    let ph = k[0] as f64 * ex + k[1] as f64 * ey;
+                                    let w = l(ex) * l(ey) / (nx * ny);
+                                    let (s, co) = ph.sin_cos();
+                                    sum[0] += w * (tap[0] * co - tap[1] * s);
+                                    sum[1] += w * (tap[0] * s + tap[1] * co);
+                                }
+                            }
+                            (sum, wrap(arg(sum, cr)))
+                        } else {
+                            let c = c64(&coef, o);
+                            (c, wrap(arg(c, cr) + gx * pt[2] as f64 + gy * pt[3] as f64))
+                        };
                         let w = weight(cr, c);
-                        let r = wrap(arg(c, cr) + gx * rest.0 + gy * rest.1);
                         add_sums(acc, w, gx, gy, r);
                         acc[5] += w;
                     }
@@ -388,7 +438,7 @@ fn field_kernel_matches_cpu() {
                 let e = (got[k * 6 + q] as f64 - w[q]).abs() / scale;
                 assert!(
                     e <= 1e-4,
-                    "warped {warped}, item {k} sum {q}: GPU {} vs CPU {} ({e:.2e})",
+                    "warped {warped} ({lobes} lobes), item {k} sum {q}: GPU {} vs CPU {} ({e:.2e})",
                     got[k * 6 + q],
                     w[q]
                 );
