@@ -21,7 +21,7 @@
 //!   `Σ w |g|²` per frame pixel (`g` the local spatial frequency): the scale at which the
 //!   structure carries its edges and texture; among the levels whose wavelength `4 · 2^L` px
 //!   is at most the window's half-width (level 0 when none is), since a band's filters reach
-//!   about two wavelengths and a coarser level would report a strong edge's motion at points
+//!   about two to three wavelengths and a coarser level would report a strong edge's motion at points
 //!   beside it.
 //! * **Frame.** Displacements are in the reference frame's pixels, x right and y down, as every
 //!   tracker reports them.
@@ -146,8 +146,9 @@ pub struct FieldOptions {
     pub pyramid: PyramidSpec,
     /// Read the current band at each window moved by the estimate (fractional band px, by
     /// Lanczos interpolation of the band demodulated by its carrier, [`band_carrier`]), so the
-    /// residual is measured at the estimate and the first-order phase model only sets the
-    /// solver's slope (false: read at the window itself, the model spanning the whole
+    /// residual is measured at the estimate and the first-order phase model enters the fixed
+    /// point only through the weights `g` (none under translation, where every residual is
+    /// zero at the truth; false: read at the window itself, the model spanning the whole
     /// displacement).
     /// Lagrangian magnification sets it: magnified motion is tens of pixels and the field's
     /// bias at a few pixels of motion shows. `modes` keeps it off: its motions are small, and
@@ -480,7 +481,7 @@ impl<'g> PhaseField<'g> {
         }
         // Levels whose wavelength (4 · 2^l px at the octave's centre) fits the window's
         // half-width, so a point's displacement is its own window's and not a strong edge's
-        // nearby (the filters reach about two wavelengths).
+        // nearby (the filters reach about two to three wavelengths).
         let usable = |l: usize| 4.0 * (1u64 << l) as f64 <= opts.radius;
         let level = match opts.level {
             Some(l) if l >= levels => {

@@ -12,8 +12,8 @@
 //!    the **reference frame's pixels**: `u(x)` is where the content at reference position `x`
 //!    has moved in frame `t`. The windows are warped ([`crate::field::FieldOptions::warped`]):
 //!    the current band is read at each window moved by the estimate itself (Lanczos
-//!    interpolation of the band demodulated by its carrier), so the first-order phase model
-//!    sets only the solver's slope, not its fixed point, whatever the displacement (on
+//!    interpolation of the band demodulated by its carrier), so under translation the
+//!    first-order phase model no longer biases the fixed point, whatever the displacement (on
 //!    the textured Table 1 square, 2.9 px of motion at level 1, unwarped windows measured 5 %
 //!    short within 40 px of its edges). Each component's confidence is its information from the
 //!    phase (the Schur complement of the normal equations, [`crate::field::confidence`]): local

@@ -263,8 +263,8 @@ fn lagrangian_magnifies_a_rigid_square_faithfully() {
         "flat: field RMS {:.4} px, filled {:.4} px, p2p {:?}",
         m.field_rms, m.filled_rms, m.p2p
     );
-    // Measured 0.0136 px (0.017 when the current band was read at whole band pixels), and
-    // 0.0137 px for the filled interior.
+    // Measured 0.0134 px (0.017 when the current band was read at whole band pixels), and
+    // 0.0135 px for the filled interior.
     assert!(m.field_rms < 0.02, "field RMS error {} px", m.field_rms);
     assert!(
         m.filled_rms < 0.03,
@@ -300,7 +300,7 @@ fn lagrangian_on_textured_background_streams_with_butterworth() {
     );
     // Measured 0.024 px: background windows within about three wavelengths of the square's
     // strong edge follow a part of its motion (the band's filters reach that far). Beyond
-    // that reach 0.0024 px.
+    // that reach 0.0025 px.
     assert!(
         ideal.field_rms < 0.08,
         "field RMS error {} px",
@@ -506,7 +506,8 @@ fn lagrangian_butterworth_shard_matches_the_whole_run() {
 /// 0.062, 48-56 px 0.033, 56-64 px 0.013 (the band's filters reach about three wavelengths,
 /// 48 px at level 2, beyond the window's 16); inside the square 0.004 px at every distance,
 /// the background beyond 64 px ≤ 0.009 px. Beyond the window and three wavelengths of the
-/// boundary the RMS is 0.0025 px, asserted within 0.02. ≈ 2.5 minutes on lavapipe: `make test-long`.
+/// boundary the RMS is 0.0025 px, asserted within 0.02. ≈ 2.5 minutes on lavapipe:
+/// `make test-long`.
 #[test]
 #[ignore = "the full-size clip takes ≈ 2 minutes on lavapipe: make test-long"]
 fn lagrangian_field_on_the_full_size_textured_clip() {
@@ -533,12 +534,13 @@ fn lagrangian_field_on_the_full_size_textured_clip() {
 
 /// The same on the full-size flat Table 1 clip (the square on a flat background, 5.8 px of
 /// motion against the small clip's 1.74): every node with structure sees the square's edges.
-/// Measured 0.0159 px at the top-half-confidence nodes (the small clip: 0.0136), the filled
-/// interior 0.0053 px. Reading the current band at whole band pixels, as before, gave 0.031 and
+/// Measured 0.0143 px at the top-half-confidence nodes (the small clip: 0.0134), the filled
+/// interior 0.0041 px. Reading the current band at whole band pixels, as before, gave 0.031 and
 /// 0.020 px; Catmull-Rom demodulated by the local frequency 0.0265, Lanczos-3 demodulated by
-/// the band's carrier 0.0221, Lanczos-4 0.0159, Lanczos-6 0.0157 (what is left sits 16-32 px
-/// from the edges, 0.018-0.027 px, and a Gaussian pre-blur of σ = 1 px does not remove it, so
-/// it is not the rendering's aliasing). ≈ 1.5 minutes on lavapipe: `make test-long`.
+/// the band's carrier 0.0221, Lanczos-4 in every solve 0.0159, Lanczos-6 0.0157 (what is left
+/// sits 16-32 px from the edges, 0.018-0.027 px, and a Gaussian pre-blur of σ = 1 px does not
+/// remove it, so it is not the rendering's aliasing; docs/performance.md). ≈ 1.5 minutes on
+/// lavapipe: `make test-long`.
 #[test]
 #[ignore = "the full-size clip takes ≈ 2 minutes on lavapipe: make test-long"]
 fn lagrangian_field_on_the_full_size_flat_clip() {

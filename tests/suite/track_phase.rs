@@ -287,6 +287,9 @@ fn field_kernel_matches_cpu() {
         [62.5, 46.0, -3.1, 4.2],
         [17.2, 40.7, -0.9, -2.6],
         [45.0, 9.0, 5.5, 0.1],
+        // Whole band pixels (f = 0: the read is the pixel itself).
+        [20.0, 30.0, 2.0, -4.0],
+        [33.0, 14.0, 0.0, 0.0],
     ];
     // One carrier per band image, rad per band px.
     let carriers: Vec<[f32; 2]> = vec![[1.3, -0.4], [-0.2, 2.1]];
