@@ -449,3 +449,83 @@ fn field_kernel_matches_cpu() {
         }
     }
 }
+
+/// The field's band carriers (`field::band_carrier`, from the filters' crops) against what the
+/// GPU pyramid puts out: on a plane wave, every band that responds has its phase increasing
+/// along its carrier (the mean phase step between neighbouring band pixels, rad per band px,
+/// within 60° of the carrier's direction). A carrier of the wrong sign or axis would demodulate
+/// the warped read to twice the band's frequency.
+#[test]
+fn field_carriers_follow_the_pyramids_phase() {
+    use phasemag::frame::Frame;
+    use phasemag::pyramid::{Pyramid, PyramidSpec};
+    use phasemag::track::phase::PhaseMeter;
+    let Some(g) = crate::common::gpu() else {
+        return;
+    };
+    let fft = FftEngine::new(g);
+    let (h, w) = (96usize, 128usize);
+    let meter = PhaseMeter::new(g, &fft, h, w, &PyramidSpec::new(Pyramid::Octave)).unwrap();
+    // Two waves, periodic in the frame: near level 1 (π/4, π/8 rad per px) and level 2.
+    let waves = [(16.0, 6.0), (-4.0, 6.0)];
+    let pi2 = 2.0 * std::f64::consts::PI;
+    let data: Vec<f32> = (0..h * w)
+        .map(|k| {
+            let (y, x) = ((k / w) as f64, (k % w) as f64);
+            let v: f64 = waves
+                .iter()
+                .map(|&(kx, ky)| (pi2 * (kx * x / w as f64 + ky * y / h as f64)).cos())
+                .sum();
+            (0.5 + 0.2 * v) as f32
+        })
+        .collect();
+    meter.build(g, &Frame::grey(w, h, data));
+    let pyr = meter.pyramid();
+    let mut checked = 0;
+    for (k, shape) in pyr.shapes().into_iter().enumerate() {
+        let (hb, wb) = (shape.height, shape.width);
+        let c: Vec<[f32; 2]> = g
+            .read(pyr.coefficients(k), 0, shape.coefficients())
+            .unwrap();
+        let energy: Vec<f64> = (0..shape.count())
+            .map(|b| {
+                c[b * hb * wb..(b + 1) * hb * wb]
+                    .iter()
+                    .map(|v| (v[0] as f64).powi(2) + (v[1] as f64).powi(2))
+                    .sum::<f64>()
+            })
+            .collect();
+        let top = energy.iter().cloned().fold(0.0, f64::max);
+        for (b, &band) in shape.bands.iter().enumerate() {
+            if top == 0.0 || energy[b] < 0.2 * top || energy[b] < 1e-6 * (hb * wb) as f64 {
+                continue;
+            }
+            // Σ c(i, j+1) conj c(i, j) and the same down the rows: their arguments are the
+            // amplitude-weighted mean phase steps.
+            let (mut sx, mut sy) = ([0.0f64; 2], [0.0f64; 2]);
+            let at = |i: usize, j: usize| {
+                let v = c[b * hb * wb + (i % hb) * wb + (j % wb)];
+                [v[0] as f64, v[1] as f64]
+            };
+            for i in 0..hb {
+                for j in 0..wb {
+                    let (o, r, d) = (at(i, j), at(i, j + 1), at(i + 1, j));
+                    sx[0] += r[0] * o[0] + r[1] * o[1];
+                    sx[1] += r[1] * o[0] - r[0] * o[1];
+                    sy[0] += d[0] * o[0] + d[1] * o[1];
+                    sy[1] += d[1] * o[0] - d[0] * o[1];
+                }
+            }
+            let step = [sx[1].atan2(sx[0]), sy[1].atan2(sy[0])];
+            let carrier = phasemag::field::band_carrier(&meter.bank().bands[band]);
+            let cos = (step[0] * carrier[0] + step[1] * carrier[1])
+                / (step[0].hypot(step[1]) * carrier[0].hypot(carrier[1]));
+            assert!(
+                cos > 0.5,
+                "group {k} band {band}: phase step {step:?} rad per band px, carrier {carrier:?}"
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 4, "only {checked} bands responded");
+}
