@@ -70,6 +70,10 @@ pub struct ModelReport {
     pub coefficient_cache: bool,
     /// Where the band hooks get the filters' gains (computed in the kernel or stored).
     pub filters: crate::pyramid::gpu::FilterSource,
+    /// Levels whose bands are on one-sided crops (0: all symmetric about DC).
+    pub one_sided_levels: usize,
+    /// Complex band coefficients per frame (all groups).
+    pub band_coefficients: usize,
 }
 
 /// One stage of [`ModelReport`].
@@ -110,6 +114,8 @@ impl ModelReport {
             padded_grid: [plan.pad.padded_width, plan.pad.padded_height],
             coefficient_cache: plan.coefficient_cache,
             filters: plan.filters,
+            one_sided_levels: plan.one_sided_levels,
+            band_coefficients: plan.bank().band_coefficients(),
         }
     }
 }
@@ -297,14 +303,16 @@ impl std::fmt::Display for ModelText<'_> {
         };
         write!(
             f,
-            "model: {:.3} GB per frame, {} dispatches, {:.1} MiB of device memory{pad}, filters {}",
+            "model: {:.3} GB per frame, {} dispatches, {:.1} MiB of device memory{pad}, filters {}, \
+             one-sided crops on {} levels",
             plan.model.bytes_per_frame as f64 / 1e9,
             plan.model.dispatches_per_frame,
             plan.memory.total as f64 / 1048576.0,
             match plan.filters {
                 crate::pyramid::gpu::FilterSource::Stored => "stored",
                 crate::pyramid::gpu::FilterSource::Computed => "computed in the kernel",
-            }
+            },
+            plan.one_sided_levels
         )?;
         for s in &plan.model.stages {
             write!(

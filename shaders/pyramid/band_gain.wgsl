@@ -35,7 +35,8 @@ struct GainParams {
     shift: f32,
     sqrt_c6: f32,
     pad0: u32,
-    // (cos θ, sin θ, 0, 0) of the group's bands in storage order.
+    // (cos θ, sin θ, conjugate, 0) of the group's bands in storage order; conjugate 1: the
+    // band is held as its conjugate, its gain read at the periodic mirror frequency.
     orient: array<vec4<f32>, 16>,
 }
 
@@ -70,15 +71,27 @@ fn gain_radial(rad: f32) -> f32 {
     return hi * lo;
 }
 
-// Gain of band b (storage order within the group) at signed frequency (fy, fx).
-fn band_gain(b: u32, fy: i32, fx: i32) -> f32 {
+// The periodic mirror -f of signed frequency f on a grid of n = 2·half: -f, except the
+// first centred index of an even size (f = -n/2), which is its own mirror.
+fn mirror_freq(f: i32, half: f32) -> i32 {
+    return select(-f, f, f32(-f) >= half);
+}
+
+// Gain of band b (storage order within the group) at signed frequency (fy0, fx0).
+fn band_gain(b: u32, fy0: i32, fx0: i32) -> f32 {
+    let o = pyr_gain.orient[b];
+    var fy = fy0;
+    var fx = fx0;
+    if (o.z > 0.5) {
+        fy = mirror_freq(fy0, pyr_gain.half_h);
+        fx = mirror_freq(fx0, pyr_gain.half_w);
+    }
     if ((fy == 0 && fx == 0) || fy == pyr_gain.edge_y || fx == pyr_gain.edge_x) {
         return 0.0;
     }
     let x = f32(fx) / pyr_gain.half_w;
     let y = f32(fy) / pyr_gain.half_h;
     let rad = sqrt(x * x + y * y);
-    let o = pyr_gain.orient[b];
     let c = (x * o.x + y * o.y) / rad;
     if (c <= 0.0) {
         return 0.0;
@@ -98,5 +111,5 @@ fn gain_at(p: BandParams, e: u32) -> f32 {
     let a = e - b * area;
     let i = a / p.wb;
     let j = a - i * p.wb;
-    return band_gain(b, signed_freq(i, p.hb), signed_freq(j, p.wb));
+    return band_gain(b, band_freq_row(p, i), band_freq_col(p, j));
 }

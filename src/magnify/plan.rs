@@ -22,7 +22,7 @@ use crate::fft::{
 };
 use crate::gpu::{AdapterClass, DeviceLimits, Traffic};
 use crate::phase::{self, Filter, PhaseSpec, StateLayout, StatePrecision};
-use crate::pyramid::filters::{Depth, FilterBank};
+use crate::pyramid::filters::{Crops, Depth, FilterBank};
 use crate::pyramid::gpu::{
     accumulate_traffic, band_load_traffic, build_columns_spec, build_rows_spec, collapse_last_spec,
     columns_layout, level_shapes, rows_layout, split_groups, BandSupport, FilterSource, Last,
@@ -76,6 +76,31 @@ pub struct EngineConfig {
     /// Where the band hooks get the filters' gains; `None`: computed in the kernel on GPUs,
     /// read from memory on CPU adapters.
     pub filters: Option<FilterSource>,
+    /// Band crops: symmetric about DC, or one-sided on the largest levels
+    /// ([`FilterBank::one_sided`], [`one_sided_levels`]); `None`: one-sided.
+    pub crops: Option<Crops>,
+}
+
+/// A level whose bands hold less than this share of the bank's coefficients keeps its
+/// symmetric crops: one-sided crops would save under 2.5 % of the band traffic there, for three
+/// more band groups (their dispatches) per level.
+pub const ONE_SIDED_MIN_SHARE: f64 = 1.0 / 12.0;
+
+/// How many of `bank`'s levels (from the finest, the largest) get one-sided crops: those
+/// holding at least [`ONE_SIDED_MIN_SHARE`] of its band coefficients.
+pub fn one_sided_levels(bank: &FilterBank) -> usize {
+    let total = bank.band_coefficients() as f64;
+    (0..bank.levels)
+        .take_while(|&l| {
+            let n: usize = bank
+                .bands
+                .iter()
+                .filter(|b| b.level == l)
+                .map(|b| b.crop.len())
+                .sum();
+            n as f64 >= ONE_SIDED_MIN_SHARE * total
+        })
+        .count()
 }
 
 /// Bytes and dispatches one stage of a frame moves.
@@ -212,6 +237,9 @@ pub struct MagnifyPlan {
     /// The ideal filter's analysis keeps every frame's coefficients on the device and its
     /// synthesis collapses them without building the pyramid again.
     pub coefficient_cache: bool,
+    /// Levels (from the finest) whose bands are on one-sided crops ([`FilterBank::one_sided`];
+    /// 0: every crop symmetric about DC).
+    pub one_sided_levels: usize,
     /// Where the build's band load and the collapse's accumulate get the filters' gains
     /// (stored wherever a Bluestein collapse's accumulate kernel reads them).
     pub filters: FilterSource,
@@ -348,6 +376,15 @@ impl MagnifyPlan {
         params.validate()?;
         let fft = config.fft.unwrap_or(FftConfig::for_class(limits.class));
         let (bank, pad, fast_padding) = grid(height, width, &params.pyramid, config, &fft, limits)?;
+        let one_sided = match config.crops.unwrap_or(Crops::OneSided) {
+            Crops::Symmetric => 0,
+            Crops::OneSided => one_sided_levels(&bank),
+        };
+        let bank = if one_sided > 0 {
+            bank.one_sided(one_sided)
+        } else {
+            bank
+        };
         let (gh, gw) = (bank.height, bank.width);
         if (gh * gw * 8) as u64 > limits.max_storage_binding {
             return Err(Error::param(
@@ -504,6 +541,7 @@ impl MagnifyPlan {
             groups: plans,
             frame_ffts,
             coefficient_cache: coefficient_cache && ideal_passes.len() == 1,
+            one_sided_levels: one_sided,
             ideal_passes,
             filters: match config.filters {
                 _ if needs_stored => FilterSource::Stored,

@@ -40,6 +40,18 @@ use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
+/// Where the engine's band crops sit in the spectrum ([`FilterBank::one_sided`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "cli", derive(clap::ValueEnum))]
+pub enum Crops {
+    /// Every band on a crop symmetric about DC (the reference method).
+    Symmetric,
+    /// The largest levels' bands on the bounding boxes of their own supports, in four groups
+    /// per level (about 0.7 of their coefficients).
+    OneSided,
+}
+
 /// Which filter bank.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -219,9 +231,11 @@ impl PyramidSpec {
     }
 }
 
-/// A rectangle of the centred `H×W` spectrum. Always symmetric about DC:
-/// `row0 + height/2 == H/2` and `col0 + width/2 == W/2`, so after an ifftshift at the crop's
-/// size DC lands on index (0, 0).
+/// A rectangle of the centred `H×W` spectrum. [`FilterBank::new`] makes every crop symmetric
+/// about DC (`row0 + height/2 == H/2`, `col0 + width/2 == W/2`), so after an ifftshift at the
+/// crop's size DC lands on index (0, 0); [`FilterBank::one_sided`] moves band crops off DC,
+/// and the band then comes out demodulated by the frequency of the crop's centre
+/// ([`Crop::offset`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Crop {
     /// First row (0-based) in the centred full spectrum.
@@ -243,6 +257,17 @@ impl Crop {
     /// True for an empty crop (never produced by [`FilterBank::new`]).
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+
+    /// Signed frequency indices (rows, columns of the full grid) of the crop's centre element
+    /// `(row0 + height/2, col0 + width/2)`, the one an ifftshift at the crop's size puts at
+    /// (0, 0): `(0, 0)` for a crop symmetric about DC. A band on this crop is the band of the
+    /// full spectrum demodulated by this frequency (`2π·offset/size` rad per frame px).
+    pub fn offset(&self, full_height: usize, full_width: usize) -> (i32, i32) {
+        (
+            (self.row0 + self.height / 2) as i32 - (full_height / 2) as i32,
+            (self.col0 + self.width / 2) as i32 - (full_width / 2) as i32,
+        )
     }
 
     /// Index into the full centred `_×full_width` spectrum of crop element (i, j).
@@ -267,6 +292,13 @@ pub struct BandFilter {
     pub centre_frequency: f64,
     /// Orientation of the half-plane's centre, `π k / K` radians (atan2(y, x) convention).
     pub orientation_angle: f64,
+    /// The band is held as its conjugate: `filter` is the designed filter at the periodic
+    /// mirror frequency, `F(−ω)`, so its support is the half-plane about `orientation_angle + π`
+    /// and its coefficients are the conjugates of the designed band's. The magnification of the
+    /// conjugate is the conjugate of the magnification, and the collapse's real part is the
+    /// same ([`FilterBank::one_sided`]).
+    #[serde(default)]
+    pub conjugate: bool,
 }
 
 /// The constants of one level's radial profile ([`FilterBank::radial_constants`]).
@@ -687,6 +719,32 @@ fn support_extent(vals: &[f64], b: &Crop, height: usize, width: usize) -> Option
     any.then_some((dr, dc))
 }
 
+/// The rows (or columns) `[start, start + m)` of a one-sided crop holding centred indices
+/// `lo..=hi` of an `n`-point axis: `m` FFT-friendly, the box about the support and inside the
+/// axis, and the crop's centre offset (`start + m/2 - n/2`) even, so that on an even grid an
+/// even crop index sits at an even spectrum index, as with symmetric crops (the band hooks'
+/// two-element forms read the spectrum as `vec4` pairs).
+fn place_one_sided(lo: usize, hi: usize, n: usize) -> (usize, usize) {
+    let len = hi - lo + 1;
+    let mut m = crate::fft::next_fast_len(len).min(n);
+    loop {
+        if m >= n {
+            return (0, n);
+        }
+        let start = lo.saturating_sub((m - len) / 2).min(n - m);
+        // Starts that keep lo..=hi inside, nearest the centred one first.
+        for cand in [start, start.wrapping_sub(1), start + 1] {
+            if cand > lo || cand + m <= hi || cand + m > n {
+                continue;
+            }
+            if (cand + m / 2).abs_diff(n / 2).is_multiple_of(2) {
+                return (cand, m);
+            }
+        }
+        m = crate::fft::next_fast_len(m + 1);
+    }
+}
+
 /// Copy `vals` (laid on `from`) onto crop `to` (zero where `from` does not reach).
 fn recrop(vals: &[f64], from: &Crop, to: &Crop) -> Vec<f64> {
     let mut out = vec![0.0; to.len()];
@@ -892,6 +950,7 @@ impl FilterBank {
                     filter: recrop(&vals, &rb, &crop),
                     centre_frequency,
                     orientation_angle: PI * k as f64 / kk as f64,
+                    conjugate: false,
                 });
             }
         }
@@ -950,6 +1009,111 @@ impl FilterBank {
     /// Total coefficient count of all bands (sum of crop areas).
     pub fn band_coefficients(&self) -> usize {
         self.bands.iter().map(|b| b.crop.len()).sum()
+    }
+
+    /// The bank with the bands of its first `levels` levels (the largest) on **one-sided
+    /// crops**, the bounding boxes of their own supports instead of boxes symmetric about DC.
+    ///
+    /// A band's filter is one-sided (a half-plane wedge), so its symmetric crop holds zero
+    /// gains on about half its area. The engine transforms a level's bands in groups that share
+    /// one crop (the collapse adds all of a group's bands at one spectrum element from one
+    /// invocation), so the bands of a level are grouped by direction:
+    /// * near-horizontal orientations (`θ < π/4` or `θ > 3π/4`), those above `π/2` held as
+    ///   their conjugates ([`BandFilter::conjugate`]: support about `θ + π`, so the group's
+    ///   supports all lie towards `+x`);
+    /// * near-vertical orientations (`π/4 < θ < 3π/4`, towards `+y`);
+    /// * `θ = π/4` and `θ = 3π/4` (K a multiple of 4) alone.
+    ///
+    /// Each group's crop is the bounding box of its bands' non-zero gains grown to the next
+    /// FFT-friendly size about it and kept inside the spectrum; its bands come out demodulated
+    /// by the box's centre frequency ([`Crop::offset`]), which the phase difference and the
+    /// amplification do not see. What changes is the band's sampling: what the amplification
+    /// spreads beyond a band's support aliases back into it rather than falling on zero gains
+    /// (measured on the Table 1 square against the symmetric bank: docs/performance.md).
+    /// At half-octave, K = 8 a converted level keeps about 0.7 of its coefficients in four
+    /// groups instead of one. [`Self::folded_gain`] is unchanged: a conjugate band contributes
+    /// `F(−ω)² + F(ω)²`.
+    pub fn one_sided(&self, levels: usize) -> FilterBank {
+        let (h, w, kk) = (self.height, self.width, self.orientations);
+        let mirror = |r: usize, n: usize| (2 * (n / 2) + n - r) % n;
+        let mut out = self.clone();
+        for level in 0..levels.min(self.levels) {
+            // Class 0 near-horizontal, 1 near-vertical, 2 θ = π/4, 3 θ = 3π/4.
+            let mut classes: [Vec<usize>; 4] = Default::default();
+            for (i, b) in self.bands.iter().enumerate() {
+                if b.level != level {
+                    continue;
+                }
+                let k4 = 4 * b.orientation;
+                let class = if k4 == kk {
+                    2
+                } else if k4 == 3 * kk {
+                    3
+                } else if k4 < kk || k4 > 3 * kk {
+                    0
+                } else {
+                    1
+                };
+                classes[class].push(i);
+            }
+            for members in classes.iter().filter(|m| !m.is_empty()) {
+                // Each band's gains on its own (symmetric) crop, conjugated where it is held so.
+                let mut flipped = Vec::with_capacity(members.len());
+                let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
+                for &i in members {
+                    let b = &self.bands[i];
+                    let c = b.crop;
+                    let conj = 4 * b.orientation > 3 * kk;
+                    let mut f = vec![0.0; c.len()];
+                    for ci in 0..c.height {
+                        for cj in 0..c.width {
+                            let v = if conj {
+                                let (r, col) = (mirror(c.row0 + ci, h), mirror(c.col0 + cj, w));
+                                let inside = r >= c.row0
+                                    && r < c.row0 + c.height
+                                    && col >= c.col0
+                                    && col < c.col0 + c.width;
+                                if inside {
+                                    b.filter[(r - c.row0) * c.width + col - c.col0]
+                                } else {
+                                    0.0
+                                }
+                            } else {
+                                b.filter[ci * c.width + cj]
+                            };
+                            if v != 0.0 {
+                                r0 = r0.min(c.row0 + ci);
+                                r1 = r1.max(c.row0 + ci);
+                                c0 = c0.min(c.col0 + cj);
+                                c1 = c1.max(c.col0 + cj);
+                            }
+                            f[ci * c.width + cj] = v;
+                        }
+                    }
+                    flipped.push((i, conj, f));
+                }
+                if r0 > r1 {
+                    continue;
+                }
+                let place = |lo: usize, hi: usize, n: usize| place_one_sided(lo, hi, n);
+                let (row0, height) = place(r0, r1, h);
+                let (col0, width) = place(c0, c1, w);
+                let crop = Crop {
+                    row0,
+                    col0,
+                    height,
+                    width,
+                };
+                for (i, conj, f) in flipped {
+                    let from = self.bands[i].crop;
+                    let band = &mut out.bands[i];
+                    band.filter = recrop(&f, &from, &crop);
+                    band.crop = crop;
+                    band.conjugate = conj;
+                }
+            }
+        }
+        out
     }
 
     /// Squared gain of the whole bank at every centred frequency, as collapse(build(x)) sees it:

@@ -46,6 +46,11 @@ pub struct BandParams {
     pub grid_x: u32,
     /// `1 / hb` in f32 (division-free crop row of a band row).
     pub inv_hb: f32,
+    /// Signed full-grid row frequency of the crop's centre ([`crate::pyramid::Crop::offset`]:
+    /// 0 for crops symmetric about DC).
+    pub off_r: i32,
+    /// Signed full-grid column frequency of the crop's centre.
+    pub off_c: i32,
     /// Padding.
     pub pad1: u32,
 }
@@ -153,7 +158,8 @@ pub struct GainParams {
     pub sqrt_c6: f32,
     /// Padding.
     pub pad0: u32,
-    /// `(cos θ, sin θ, 0, 0)` of the group's bands in storage order.
+    /// `(cos θ, sin θ, conjugate, 0)` of the group's bands in storage order (`conjugate` 1:
+    /// the band is held as its conjugate, its gain read at the periodic mirror frequency).
     pub orient: [[f32; 4]; GAIN_MAX_BANDS],
 }
 
@@ -174,8 +180,10 @@ impl GainParams {
         };
         let mut orient = [[0.0f32; 4]; GAIN_MAX_BANDS];
         for (o, &b) in orient.iter_mut().zip(&shape.bands) {
-            let th = bank.bands[b].orientation_angle;
-            *o = [th.cos() as f32, th.sin() as f32, 0.0, 0.0];
+            let band = &bank.bands[b];
+            let th = band.orientation_angle;
+            let conj = if band.conjugate { 1.0 } else { 0.0 };
+            *o = [th.cos() as f32, th.sin() as f32, conj, 0.0];
         }
         GainParams {
             windowed: rc.smooth as u32,
@@ -237,6 +245,9 @@ pub struct LevelShape {
     pub height: usize,
     /// Band image columns (the crop width).
     pub width: usize,
+    /// Signed full-grid frequency (rows, columns) of the shared crop's centre
+    /// ([`crate::pyramid::Crop::offset`]; `[0, 0]` for crops symmetric about DC).
+    pub offset: [i32; 2],
     /// Indices into [`FilterBank::bands`] of the group's bands, in storage order.
     pub bands: Vec<usize>,
 }
@@ -340,15 +351,18 @@ pub fn level_shapes(bank: &FilterBank) -> Vec<LevelShape> {
             .filter(|(_, b)| b.level == level)
         {
             let (h, w) = (b.crop.height, b.crop.width);
+            let (r, c) = b.crop.offset(bank.height, bank.width);
+            let offset = [r, c];
             match groups[start..]
                 .iter_mut()
-                .find(|g| g.height == h && g.width == w)
+                .find(|g| g.height == h && g.width == w && g.offset == offset)
             {
                 Some(g) => g.bands.push(i),
                 None => groups.push(LevelShape {
                     level,
                     height: h,
                     width: w,
+                    offset,
                     bands: vec![i],
                 }),
             }
@@ -955,6 +969,8 @@ impl GpuPyramid {
                     k: k as u32,
                     grid_x: gx_a,
                     inv_hb: 1.0 / hb as f32,
+                    off_r: shape.offset[0],
+                    off_c: shape.offset[1],
                     ..Default::default()
                 }],
             )?;

@@ -4,6 +4,6 @@ pub mod filters;
 pub mod gpu;
 pub mod pad;
 
-pub use filters::{BandFilter, BandLowpass, Crop, Depth, FilterBank, Pyramid, PyramidSpec};
+pub use filters::{BandFilter, BandLowpass, Crop, Crops, Depth, FilterBank, Pyramid, PyramidSpec};
 pub use gpu::GpuPyramid;
 pub use pad::{Pad, PadMode, PadPlan};

@@ -10,7 +10,7 @@ use phasemag::fft::{Execution, FftConfig, FftEngine};
 use phasemag::gpu::AdapterClass;
 use phasemag::magnify::{Dataflow, EngineConfig, Magnifier, MagnifyParams, Temporal};
 use phasemag::pyramid::gpu::FilterSource;
-use phasemag::pyramid::{FilterBank, Pyramid, PyramidSpec};
+use phasemag::pyramid::{Crops, FilterBank, Pyramid, PyramidSpec};
 use phasemag::temporal::Butterworth;
 use std::f64::consts::PI;
 
@@ -176,7 +176,6 @@ fn gpu_clip(
 #[test]
 fn whole_method_matches_cpu_reference() {
     let Some(g) = gpu() else { return };
-    let engines = [Execution::Passes, Execution::Workgroup].map(|e| (e, engine(e)));
     let (h, w, t_len, fs) = (96, 160, 64, 64.0);
     let frames = moving_clip(h, w, t_len, fs, 5.0, 0.3);
     let cases: Vec<(&str, Pyramid, CpuTemporal, f64, bool, usize)> = vec![
@@ -213,6 +212,7 @@ fn whole_method_matches_cpu_reference() {
             0,
         ),
     ];
+    let mut first = true;
     for (name, kind, temporal, sigma, attenuate, reference) in cases {
         let alpha = 8.0;
         let mut cp = Params::ideal(fs, 4.0, 6.0, alpha);
@@ -220,8 +220,6 @@ fn whole_method_matches_cpu_reference() {
         cp.sigma = sigma;
         cp.attenuate = attenuate;
         cp.reference_frame = reference;
-        let bank = FilterBank::new(h, w, &PyramidSpec::new(kind)).unwrap();
-        let expect = cpu_ref::magnify_clip(&frames, h, w, &bank, &cp);
         let mut p = params(kind, fs, (4.0, 6.0), alpha);
         p.temporal = match temporal {
             CpuTemporal::Ideal => Temporal::Ideal,
@@ -230,15 +228,36 @@ fn whole_method_matches_cpu_reference() {
         p.sigma = sigma;
         p.attenuate = attenuate;
         p.reference = reference;
-        for (exec, fft) in &engines {
-            let got = gpu_clip(g, fft, &frames, h, w, &p);
-            let worst = got
-                .iter()
-                .zip(&expect)
-                .map(|(a, b)| psnr(a, b))
-                .fold(f64::INFINITY, f64::min);
-            eprintln!("{name} {exec:?}: worst-frame PSNR vs CPU f64 {worst:.1} dB");
-            assert!(worst >= 135.0, "{name} {exec:?}: PSNR {worst:.1} dB");
+        // The engine's bank (one-sided crops on its largest levels by default) is the CPU
+        // reference's; the first case also runs every crop symmetric (the reference method's).
+        let crops: &[Option<Crops>] = if first {
+            &[None, Some(Crops::Symmetric)]
+        } else {
+            &[None]
+        };
+        first = false;
+        for &c in crops {
+            let mut expect: Option<(FilterBank, Vec<Vec<f64>>)> = None;
+            for exec in [Execution::Passes, Execution::Workgroup] {
+                let mut fft = engine(exec);
+                fft.config.crops = c;
+                let plan = Magnifier::plan(g, &fft.fft, h, w, &p, t_len, &fft.config).unwrap();
+                assert_eq!(plan.one_sided_levels > 0, c.is_none(), "{name}");
+                let (bank, want) = expect.get_or_insert_with(|| {
+                    let bank = plan.bank().clone();
+                    let want = cpu_ref::magnify_clip(&frames, h, w, &bank, &cp);
+                    (bank, want)
+                });
+                assert_eq!(bank, plan.bank(), "{name}: one bank for both executions");
+                let got = gpu_clip(g, &fft, &frames, h, w, &p);
+                let worst = got
+                    .iter()
+                    .zip(want.iter())
+                    .map(|(a, b)| psnr(a, b))
+                    .fold(f64::INFINITY, f64::min);
+                eprintln!("{name} {exec:?} crops {c:?}: worst-frame PSNR vs CPU f64 {worst:.1} dB");
+                assert!(worst >= 135.0, "{name} {exec:?} {c:?}: PSNR {worst:.1} dB");
+            }
         }
     }
 }

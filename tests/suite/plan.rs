@@ -7,7 +7,7 @@ use phasemag::magnify::{
     Dataflow, EngineConfig, Magnifier, MagnifyParams, MagnifyPlan, StatePrecision, Temporal,
 };
 use phasemag::pyramid::gpu::FilterSource;
-use phasemag::pyramid::{Depth, Pyramid, PyramidSpec};
+use phasemag::pyramid::{Crops, Depth, Pyramid, PyramidSpec};
 
 fn params(temporal: Temporal) -> MagnifyParams {
     let mut p = MagnifyParams::new(10.0, (4.0, 6.0), 125.0);
@@ -51,6 +51,10 @@ fn gpu_plan_meets_the_traffic_target() {
         filters: Some(FilterSource::Stored),
         ..Default::default()
     };
+    let symmetric = EngineConfig {
+        crops: Some(Crops::Symmetric),
+        ..Default::default()
+    };
     let p = params(BW2);
     let mut f16 = p.clone();
     f16.state_precision = StatePrecision::F16;
@@ -82,6 +86,14 @@ fn gpu_plan_meets_the_traffic_target() {
                 plan(h, w, &f16, &cpu, &EngineConfig::default()),
             ),
             ("CPU separate dispatches", plan(h, w, &p, &cpu, &sep)),
+            (
+                "GPU round trip, symmetric crops",
+                plan(h, w, &p, &gpu, &symmetric),
+            ),
+            (
+                "GPU round trip, f16 state, symmetric crops",
+                plan(h, w, &f16, &gpu, &symmetric),
+            ),
         ];
         let coefs: usize = rows[0]
             .1
@@ -126,6 +138,14 @@ fn gpu_plan_meets_the_traffic_target() {
             assert_eq!(rows[6].1.filters, FilterSource::Stored);
             assert!(m.bytes_per_frame < rows[3].1.model.bytes_per_frame);
             assert!(rows[1].1.model.bytes_per_frame < rows[4].1.model.bytes_per_frame);
+            // One-sided crops (the default) move less than symmetric ones, and with f16 state
+            // meet the 1.1 GB aim.
+            assert!(rows[0].1.one_sided_levels > 0 && rows[8].1.one_sided_levels == 0);
+            assert!(m.bytes_per_frame < rows[8].1.model.bytes_per_frame);
+            assert!(rows[1].1.model.bytes_per_frame < rows[9].1.model.bytes_per_frame);
+            let aim = gb(rows[1].1.model.bytes_per_frame);
+            assert!(aim <= 1.1, "f16 state, one-sided crops: {aim} GB");
+            assert!(rows[1].1.model.dispatches_per_frame <= 100);
         }
     }
 }

@@ -366,14 +366,24 @@ fn computed_gains_match_the_f64_bank() {
                 if h == 500 && kk.is_some() {
                     continue;
                 }
-                let Ok(bank) = FilterBank::new(h, w, &spec(kind, kk, depth)) else {
+                let Ok(symmetric) = FilterBank::new(h, w, &spec(kind, kk, depth)) else {
                     continue;
                 };
-                for shape in level_shapes(&bank) {
+                // And every level on one-sided crops (offsets, conjugate bands).
+                let one_sided = symmetric.one_sided(symmetric.levels);
+                for (bank, shape) in level_shapes(&symmetric)
+                    .into_iter()
+                    .map(|s| (&symmetric, s))
+                    .chain(
+                        level_shapes(&one_sided)
+                            .into_iter()
+                            .map(|s| (&one_sided, s)),
+                    )
+                {
                     let (hb, wb) = (shape.height, shape.width);
                     let n = shape.coefficients();
                     let gp = gpu
-                        .buffer_from("gain", &[GainParams::for_group(&bank, &shape)])
+                        .buffer_from("gain", &[GainParams::for_group(bank, &shape)])
                         .unwrap();
                     let bp = gpu
                         .buffer_from(
@@ -384,6 +394,8 @@ fn computed_gains_match_the_f64_bank() {
                                 hb: hb as u32,
                                 wb: wb as u32,
                                 k: shape.count() as u32,
+                                off_r: shape.offset[0],
+                                off_c: shape.offset[1],
                                 ..Default::default()
                             }],
                         )
@@ -428,6 +440,104 @@ fn computed_gains_match_the_f64_bank() {
         }
     }
     eprintln!("computed gains: {checked} elements, worst |error| {worst:.2e}");
+}
+
+/// One-sided crops ([`FilterBank::one_sided`]) keep every band's gains (each conjugate band
+/// holds the mirror of the designed filter) and so the bank's folded gain, lie inside the
+/// spectrum, share one crop per group (at most four groups a level) and hold fewer
+/// coefficients than the symmetric crops.
+#[test]
+fn one_sided_crops_keep_the_bank() {
+    use phasemag::pyramid::gpu::level_shapes;
+    for &(h, w) in &[(64usize, 64usize), (97, 131), (96, 160), (150, 300)] {
+        for kind in ALL {
+            for (kk, depth) in [
+                (None, Depth::Reference),
+                (Some(4), Depth::Max),
+                (Some(5), Depth::Auto),
+                (Some(12), Depth::Reference),
+            ] {
+                let Ok(sym) = FilterBank::new(h, w, &spec(kind, kk, depth)) else {
+                    continue;
+                };
+                let one = sym.one_sided(sym.levels);
+                let label = format!("{h}×{w} {kind:?} K={kk:?} {depth:?}");
+                let (a, b) = (sym.folded_gain(true), one.folded_gain(true));
+                let worst = a
+                    .iter()
+                    .zip(&b)
+                    .map(|(x, y)| (x - y).abs())
+                    .fold(0.0, f64::max);
+                assert!(worst < 1e-12, "{label}: folded gain moved by {worst:e}");
+                let kk = sym.orientations;
+                for (s, o) in sym.bands.iter().zip(&one.bands) {
+                    let e = |b: &phasemag::pyramid::BandFilter| {
+                        b.filter.iter().map(|g| g * g).sum::<f64>()
+                    };
+                    assert!((e(s) - e(o)).abs() <= 1e-12 * e(s), "{label}: band energy");
+                    assert_eq!(o.conjugate, 4 * o.orientation > 3 * kk, "{label}");
+                    let c = o.crop;
+                    assert!(c.row0 + c.height <= h && c.col0 + c.width <= w, "{label}");
+                    // Even centre offsets: even crop indices at even spectrum indices.
+                    let (or, oc) = c.offset(h, w);
+                    assert!(or % 2 == 0 && oc % 2 == 0, "{label}: offset ({or}, {oc})");
+                    // Every non-zero gain of the (mirrored) design is inside the crop.
+                    let full = |b: &phasemag::pyramid::BandFilter, r: usize, col: usize| {
+                        let c = b.crop;
+                        if r < c.row0 || r >= c.row0 + c.height || col < c.col0 {
+                            return 0.0;
+                        }
+                        if col >= c.col0 + c.width {
+                            return 0.0;
+                        }
+                        b.filter[(r - c.row0) * c.width + col - c.col0]
+                    };
+                    let m = |r: usize, n: usize| (2 * (n / 2) + n - r) % n;
+                    for r in 0..h {
+                        for col in 0..w {
+                            let want = if o.conjugate {
+                                full(s, m(r, h), m(col, w))
+                            } else {
+                                full(s, r, col)
+                            };
+                            assert_eq!(full(o, r, col), want, "{label} ({r}, {col})");
+                        }
+                    }
+                }
+                let shapes = level_shapes(&one);
+                for level in 0..one.levels {
+                    let groups = shapes.iter().filter(|g| g.level == level).count();
+                    assert!(groups <= 4, "{label}: level {level} in {groups} groups");
+                }
+                assert!(
+                    one.band_coefficients() < sym.band_coefficients(),
+                    "{label}: {} against {}",
+                    one.band_coefficients(),
+                    sym.band_coefficients()
+                );
+            }
+        }
+    }
+    // The fractions at the sizes the acceptance models (half-octave, K = 8, depth auto).
+    for &(h, w) in &[(500usize, 1000usize), (1024, 1024)] {
+        let sym = FilterBank::new(h, w, &spec(Pyramid::HalfOctave, None, Depth::Auto)).unwrap();
+        let one = sym.one_sided(sym.levels);
+        let per_level: Vec<String> = (0..sym.levels.min(6))
+            .map(|l| {
+                let n = |b: &FilterBank| -> usize {
+                    b.bands
+                        .iter()
+                        .filter(|x| x.level == l)
+                        .map(|x| x.crop.len())
+                        .sum()
+                };
+                format!("{:.3}", n(&one) as f64 / n(&sym) as f64)
+            })
+            .collect();
+        let frac = one.band_coefficients() as f64 / sym.band_coefficients() as f64;
+        eprintln!("one-sided {w}×{h}: {frac:.3} of the coefficients; levels 0-5: {per_level:?}");
+        assert!(frac < 0.75, "{w}×{h}: {frac}");
+    }
 }
 
 /// The displacement field's band carriers (`field::band_carrier`, what its warped read

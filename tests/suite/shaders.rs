@@ -473,7 +473,7 @@ fn host_structs_match_wgsl() {
     layout_matches!(
         BandParams,
         sh::BAND_INDEX,
-        [full_h, full_w, hb, wb, k, grid_x, inv_hb, pad1]
+        [full_h, full_w, hb, wb, k, grid_x, inv_hb, off_r, off_c, pad1]
     );
     layout_matches!(
         FrameParams,

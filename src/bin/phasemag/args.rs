@@ -153,6 +153,11 @@ pub struct EngineArgs {
     /// separate accumulate kernel, which reads them; `bench` prints which ran).
     #[arg(long, value_enum)]
     pub filters: Option<phasemag::pyramid::gpu::FilterSource>,
+    /// Band crops in the spectrum: one-sided (default: the largest levels' bands on the
+    /// bounding boxes of their own supports, about 0.7 of their coefficients) or symmetric
+    /// about DC (the reference method's).
+    #[arg(long, value_enum)]
+    pub crops: Option<phasemag::pyramid::Crops>,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -774,6 +779,7 @@ impl EngineArgs {
             no_fast_padding: self.no_fast_padding,
             no_coefficient_cache: self.no_coefficient_cache,
             filters: self.filters,
+            crops: self.crops,
         }
     }
 }
