@@ -77,7 +77,8 @@ pub struct EngineConfig {
     /// read from memory on CPU adapters.
     pub filters: Option<FilterSource>,
     /// Band crops: symmetric about DC, or one-sided on the largest levels
-    /// ([`FilterBank::one_sided`], [`one_sided_levels`]); `None`: one-sided.
+    /// ([`FilterBank::one_sided`], [`one_sided_levels`]); `None`: one-sided. With a phase
+    /// blur (`sigma > 0`, whose σ is in the symmetric crops' band pixels) crops stay symmetric.
     pub crops: Option<Crops>,
 }
 
@@ -376,9 +377,12 @@ impl MagnifyPlan {
         params.validate()?;
         let fft = config.fft.unwrap_or(FftConfig::for_class(limits.class));
         let (bank, pad, fast_padding) = grid(height, width, &params.pyramid, config, &fft, limits)?;
+        // The phase blur's σ is in band pixels of the reference method's (symmetric) crops; a
+        // one-sided crop samples its band more coarsely across the orientation, so a blur
+        // keeps symmetric crops.
         let one_sided = match config.crops.unwrap_or(Crops::OneSided) {
-            Crops::Symmetric => 0,
-            Crops::OneSided => one_sided_levels(&bank),
+            Crops::OneSided if params.sigma == 0.0 => one_sided_levels(&bank),
+            _ => 0,
         };
         let bank = if one_sided > 0 {
             bank.one_sided(one_sided)

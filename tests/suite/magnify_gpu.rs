@@ -242,7 +242,9 @@ fn whole_method_matches_cpu_reference() {
                 let mut fft = engine(exec);
                 fft.config.crops = c;
                 let plan = Magnifier::plan(g, &fft.fft, h, w, &p, t_len, &fft.config).unwrap();
-                assert_eq!(plan.one_sided_levels > 0, c.is_none(), "{name}");
+                // A phase blur keeps symmetric crops (σ is in their band pixels).
+                let one_sided = c.is_none() && sigma == 0.0;
+                assert_eq!(plan.one_sided_levels > 0, one_sided, "{name}");
                 let (bank, want) = expect.get_or_insert_with(|| {
                     let bank = plan.bank().clone();
                     let want = cpu_ref::magnify_clip(&frames, h, w, &bank, &cp);

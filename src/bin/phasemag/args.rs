@@ -155,7 +155,8 @@ pub struct EngineArgs {
     pub filters: Option<phasemag::pyramid::gpu::FilterSource>,
     /// Band crops in the spectrum: one-sided (default: the largest levels' bands on the
     /// bounding boxes of their own supports, about 0.7 of their coefficients) or symmetric
-    /// about DC (the reference method's).
+    /// about DC (the reference method's; also whenever --sigma > 0, whose σ is in those
+    /// crops' band pixels).
     #[arg(long, value_enum)]
     pub crops: Option<phasemag::pyramid::Crops>,
 }
