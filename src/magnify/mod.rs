@@ -578,7 +578,10 @@ impl Magnifier {
         self.plan.bank()
     }
 
-    /// The GPU pyramid (for trackers that reuse it).
+    /// The GPU pyramid (its groups and buffers). Its bands follow [`Self::bank`]: on one-sided
+    /// crops a band is demodulated by its crop's centre frequency and may be held as its
+    /// conjugate ([`crate::pyramid::BandFilter::conjugate`]), so its phase is not the
+    /// symmetric bank's; trackers and the displacement field build their own pyramids.
     pub fn pyramid(&self) -> &GpuPyramid {
         &self.pyr
     }
@@ -963,7 +966,7 @@ impl Magnifier {
     }
 
     /// Band coefficients of group `g` of the frame last uploaded (its pyramid is built again;
-    /// K images, complex).
+    /// the group's band images, complex, as [`Self::bank`] crops and holds them).
     pub fn read_coefficients(&self, gpu: &Gpu, g: usize) -> Result<Vec<[f32; 2]>> {
         let mut b = Batch::new();
         self.pyr.encode_build(&mut b);

@@ -721,10 +721,11 @@ fn support_extent(vals: &[f64], b: &Crop, height: usize, width: usize) -> Option
 
 /// The rows (or columns) `[start, start + m)` of a one-sided crop holding centred indices
 /// `lo..=hi` of an `n`-point axis: `m` FFT-friendly, the box about the support and inside the
-/// axis, and the crop's centre offset (`start + m/2 - n/2`) even, so that on an even grid an
-/// even crop index sits at an even spectrum index, as with symmetric crops (the band hooks'
-/// two-element forms read the spectrum as `vec4` pairs).
-fn place_one_sided(lo: usize, hi: usize, n: usize) -> (usize, usize) {
+/// axis; with `even_offset` (columns) the crop's centre offset (`start + m/2 - n/2`) even, so
+/// that on an even grid with an even crop width an even crop column sits at an even spectrum
+/// column, as with symmetric crops (the band hooks' two-element forms, which run only then,
+/// read the spectrum as `vec4` pairs; rows are addressed as `row · W` and need no parity).
+fn place_one_sided(lo: usize, hi: usize, n: usize, even_offset: bool) -> (usize, usize) {
     let len = hi - lo + 1;
     let mut m = crate::fft::next_fast_len(len).min(n);
     loop {
@@ -737,7 +738,7 @@ fn place_one_sided(lo: usize, hi: usize, n: usize) -> (usize, usize) {
             if cand > lo || cand + m <= hi || cand + m > n {
                 continue;
             }
-            if (cand + m / 2).abs_diff(n / 2).is_multiple_of(2) {
+            if !even_offset || (cand + m / 2).abs_diff(n / 2).is_multiple_of(2) {
                 return (cand, m);
             }
         }
@@ -1033,8 +1034,16 @@ impl FilterBank {
     /// At half-octave, K = 8 a converted level keeps about 0.7 of its coefficients in four
     /// groups instead of one. [`Self::folded_gain`] is unchanged: a conjugate band contributes
     /// `F(−ω)² + F(ω)²`.
+    ///
+    /// `self` must be a bank of [`FilterBank::new`] (symmetric crops, no conjugate bands).
     pub fn one_sided(&self, levels: usize) -> FilterBank {
         let (h, w, kk) = (self.height, self.width, self.orientations);
+        debug_assert!(
+            self.bands
+                .iter()
+                .all(|b| !b.conjugate && b.crop.offset(h, w) == (0, 0)),
+            "one_sided takes a bank of symmetric crops"
+        );
         let mirror = |r: usize, n: usize| (2 * (n / 2) + n - r) % n;
         let mut out = self.clone();
         for level in 0..levels.min(self.levels) {
@@ -1095,9 +1104,8 @@ impl FilterBank {
                 if r0 > r1 {
                     continue;
                 }
-                let place = |lo: usize, hi: usize, n: usize| place_one_sided(lo, hi, n);
-                let (row0, height) = place(r0, r1, h);
-                let (col0, width) = place(c0, c1, w);
+                let (row0, height) = place_one_sided(r0, r1, h, false);
+                let (col0, width) = place_one_sided(c0, c1, w, true);
                 let crop = Crop {
                     row0,
                     col0,

@@ -234,9 +234,10 @@ fn filter_access(src: FilterSource, pair: bool) -> (String, BindingDecl) {
     }
 }
 
-/// A group of bands stored and transformed together on the GPU: bands of one level whose
-/// crops have the same size (most levels are one group; oriented crops can differ in shape,
-/// and a group too large for one storage binding is split into slices of its bands).
+/// A group of bands stored and transformed together on the GPU: bands of one level on the
+/// same crop, size and centre offset (a level on symmetric crops is usually one group, on
+/// one-sided crops up to four; a group too large for one storage binding is split into slices
+/// of its bands).
 #[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
 pub struct LevelShape {
     /// Level index, 0 = finest.
@@ -339,7 +340,8 @@ pub fn group_filters(bank: &FilterBank, shape: &LevelShape) -> Vec<f32> {
     filt
 }
 
-/// Group the bank's bands by level and crop size (each group is batched in one dispatch).
+/// Group the bank's bands by level and crop (size and centre offset: bands on one-sided
+/// crops share a group only on the same box); each group is batched in one dispatch.
 pub fn level_shapes(bank: &FilterBank) -> Vec<LevelShape> {
     let mut groups: Vec<LevelShape> = Vec::new();
     for level in 0..bank.levels {

@@ -236,6 +236,7 @@ fn whole_method_matches_cpu_reference() {
             &[None]
         };
         first = false;
+        let mut cpu_refs: Vec<Vec<Vec<f64>>> = Vec::new();
         for &c in crops {
             let mut expect: Option<(FilterBank, Vec<Vec<f64>>)> = None;
             for exec in [Execution::Passes, Execution::Workgroup] {
@@ -260,6 +261,21 @@ fn whole_method_matches_cpu_reference() {
                 eprintln!("{name} {exec:?} crops {c:?}: worst-frame PSNR vs CPU f64 {worst:.1} dB");
                 assert!(worst >= 135.0, "{name} {exec:?} {c:?}: PSNR {worst:.1} dB");
             }
+            cpu_refs.push(expect.unwrap().1);
+        }
+        if let [one, sym] = &cpu_refs[..] {
+            // The method change itself, in f64: what the amplification spreads beyond a
+            // band's support aliases into a one-sided crop (measured 98.3 dB).
+            let worst = one
+                .iter()
+                .zip(sym)
+                .map(|(a, b)| psnr(&to_f32(a), b))
+                .fold(f64::INFINITY, f64::min);
+            eprintln!("{name}: CPU f64 one-sided against symmetric crops {worst:.1} dB");
+            assert!(
+                worst >= 90.0,
+                "{name}: one-sided crops moved the output to {worst:.1} dB"
+            );
         }
     }
 }
@@ -667,7 +683,10 @@ fn buffer_ledger_counts_held_device_memory() {
 #[test]
 fn phase_blur_matches_cpu() {
     let Some(g) = gpu() else { return };
-    let fft = separate(engine(Execution::Passes));
+    // Symmetric crops for both runs (a phase blur keeps them; the plain run compares group
+    // by group).
+    let mut fft = separate(engine(Execution::Passes));
+    fft.config.crops = Some(Crops::Symmetric);
     let (h, w, t_len, fs) = (64, 96, 16, 64.0);
     let frames: Vec<Vec<f32>> = moving_clip(h, w, t_len, fs, 5.0, 0.3)
         .iter()

@@ -127,7 +127,14 @@ fn padded_gpu_matches_cpu_reference() {
         let mut p = MagnifyParams::new(alpha, (1.0, 3.0), fs);
         p.pyramid = spec(Pyramid::HalfOctave, Depth::Extra(1), mode);
         p.pyramid.pad.margin_px = Some(12);
-        let (bank, plan) = FilterBank::for_frame(H, W, &p.pyramid).unwrap();
+        let (_, plan) = FilterBank::for_frame(H, W, &p.pyramid).unwrap();
+        let mut mag = Magnifier::new(g, &fft, H, W, &p, n).unwrap();
+        // The engine's own bank (one-sided crops on its largest levels) on the padded grid.
+        let bank = mag.bank().clone();
+        assert_eq!(
+            (bank.height, bank.width),
+            (plan.padded_height, plan.padded_width)
+        );
         let padded: Vec<Vec<f64>> = frames
             .iter()
             .map(|x| plan.pad_host(&f32s(x)).iter().map(|&v| v as f64).collect())
@@ -149,7 +156,6 @@ fn padded_gpu_matches_cpu_reference() {
                 keep_highpass: false,
             },
         );
-        let mut mag = Magnifier::new(g, &fft, H, W, &p, n).unwrap();
         mag.set_reference(g, &f32s(&frames[0])).unwrap();
         for (t, x) in frames.iter().enumerate() {
             mag.analyse(g, t, &f32s(x)).unwrap();
@@ -166,7 +172,8 @@ fn padded_gpu_matches_cpu_reference() {
             worst = worst.min(psnr(&out, &want, 1.0));
         }
         eprintln!("{mode:?}: padded GPU vs CPU f64, worst PSNR {worst:.1} dB");
-        assert!(worst >= 50.0, "{mode:?}: {worst} dB");
+        // Measured 134.9 (reflect) and 136.3 dB (zero) on lavapipe.
+        assert!(worst >= 120.0, "{mode:?}: {worst} dB");
     }
 }
 

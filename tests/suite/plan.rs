@@ -365,11 +365,11 @@ fn model_equals_encoded_frame() {
     let _ = Execution::Passes;
 }
 
-/// Full HD on the test device: half-octave, K = 8 needs more than lavapipe's 128 MiB in one
-/// binding for its finest band group, so the plan slices it; two frames magnify end to end.
-/// With α = 0 the output is the frame without its high-pass residual: against the input
-/// ≥ 30 dB, and the sliced groups collapse like whole ones (the same frame as a plain
-/// reconstruction).
+/// Full HD on the test device: half-octave, K = 8 on symmetric crops needs more than
+/// lavapipe's 128 MiB in one binding for its finest band group's Butterworth state, so the
+/// plan keeps it per section; two frames magnify end to end (one-sided crops, the default). With α = 0 the output is the
+/// frame without its high-pass residual: against the input ≥ 30 dB, and the same frame as a
+/// plain reconstruction.
 #[test]
 fn full_hd_magnifies_on_the_test_device() {
     let Some(g) = crate::common::gpu() else {
@@ -380,14 +380,28 @@ fn full_hd_magnifies_on_the_test_device() {
     let mut p = params(BW2);
     p.alphas = vec![0.0];
     p.pyramid.depth = Depth::Reference;
+    let limit = g.limits().max_storage_binding;
+    // On symmetric crops the finest group's Butterworth state (16 B per coefficient) is over
+    // one 128 MiB binding: the plan keeps it one buffer per section.
+    let symmetric = EngineConfig {
+        crops: Some(Crops::Symmetric),
+        ..Default::default()
+    };
+    let sym = Magnifier::plan(g, &fft, h, w, &p, 2, &symmetric).unwrap();
+    let over: Vec<_> = sym
+        .groups
+        .iter()
+        .filter(|gp| gp.shape.coefficients() as u64 * 16 > limit)
+        .collect();
+    assert!(!over.is_empty());
+    assert!(over
+        .iter()
+        .all(|gp| gp.state_layout == phasemag::phase::StateLayout::PerSection));
+    assert!(sym.largest_binding() <= limit);
+    // The default plan (one-sided crops, whose groups are smaller) runs.
     let pl = Magnifier::plan(g, &fft, h, w, &p, 2, &EngineConfig::default()).unwrap();
-    let levels = pl.bank().levels;
-    assert!(
-        pl.groups.len() > levels,
-        "{} groups for {levels} levels: nothing sliced",
-        pl.groups.len()
-    );
-    assert!(pl.largest_binding() <= g.limits().max_storage_binding);
+    assert!(pl.one_sided_levels > 0);
+    assert!(pl.largest_binding() <= limit);
     let mut mag = Magnifier::from_plan(g, &fft, pl, None, true).unwrap();
     let frame = |dx: f64| -> Vec<f32> {
         (0..h * w)

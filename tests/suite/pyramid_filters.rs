@@ -478,9 +478,9 @@ fn one_sided_crops_keep_the_bank() {
                     assert_eq!(o.conjugate, 4 * o.orientation > 3 * kk, "{label}");
                     let c = o.crop;
                     assert!(c.row0 + c.height <= h && c.col0 + c.width <= w, "{label}");
-                    // Even centre offsets: even crop indices at even spectrum indices.
-                    let (or, oc) = c.offset(h, w);
-                    assert!(or % 2 == 0 && oc % 2 == 0, "{label}: offset ({or}, {oc})");
+                    // Even column offsets: even crop columns at even spectrum columns.
+                    let (_, oc) = c.offset(h, w);
+                    assert!(oc % 2 == 0, "{label}: column offset {oc}");
                     // Every non-zero gain of the (mirrored) design is inside the crop.
                     let full = |b: &phasemag::pyramid::BandFilter, r: usize, col: usize| {
                         let c = b.crop;
