@@ -77,8 +77,11 @@ pub struct EngineConfig {
     /// read from memory on CPU adapters.
     pub filters: Option<FilterSource>,
     /// Band crops: symmetric about DC, or one-sided on the largest levels
-    /// ([`FilterBank::one_sided`], [`one_sided_levels`]); `None`: one-sided. With a phase
-    /// blur (`sigma > 0`, whose σ is in the symmetric crops' band pixels) crops stay symmetric.
+    /// ([`FilterBank::one_sided`], [`one_sided_levels`]); `None`: one-sided on the levels
+    /// large enough to pay for their extra groups ([`ONE_SIDED_MIN_COEFFICIENTS`]),
+    /// `Some(OneSided)`: on every level of at least [`ONE_SIDED_MIN_SHARE`] whatever its size.
+    /// With a phase blur (`sigma > 0`, whose σ is in the symmetric crops' band pixels) crops
+    /// stay symmetric.
     pub crops: Option<Crops>,
 }
 
@@ -87,9 +90,17 @@ pub struct EngineConfig {
 /// more band groups (their dispatches) per level.
 pub const ONE_SIDED_MIN_SHARE: f64 = 1.0 / 12.0;
 
+/// Nor does a level of fewer coefficients than this: its four groups' kernels and dispatches
+/// cost more than the traffic they save (lavapipe, `bench`, Butterworth-2, symmetric /
+/// one-sided on every level of at least 1/12 of the bank: 300×150 92 / 112 ms per frame,
+/// 500×250 248 / 205, 640×360 488 / 390, 1000×500 1068 / 880).
+pub const ONE_SIDED_MIN_COEFFICIENTS: usize = 1 << 19;
+
 /// How many of `bank`'s levels (from the finest, the largest) get one-sided crops: those
-/// holding at least [`ONE_SIDED_MIN_SHARE`] of its band coefficients.
-pub fn one_sided_levels(bank: &FilterBank) -> usize {
+/// holding at least [`ONE_SIDED_MIN_SHARE`] of its band coefficients and at least
+/// `min_coefficients` (the plan's default [`ONE_SIDED_MIN_COEFFICIENTS`], so frames below
+/// about 500×250 keep symmetric crops; 0 where the caller asks for one-sided crops).
+pub fn one_sided_levels(bank: &FilterBank, min_coefficients: usize) -> usize {
     let total = bank.band_coefficients() as f64;
     (0..bank.levels)
         .take_while(|&l| {
@@ -99,7 +110,7 @@ pub fn one_sided_levels(bank: &FilterBank) -> usize {
                 .filter(|b| b.level == l)
                 .map(|b| b.crop.len())
                 .sum();
-            n as f64 >= ONE_SIDED_MIN_SHARE * total
+            n as f64 >= ONE_SIDED_MIN_SHARE * total && n >= min_coefficients
         })
         .count()
 }
@@ -380,9 +391,11 @@ impl MagnifyPlan {
         // The phase blur's σ is in band pixels of the reference method's (symmetric) crops; a
         // one-sided crop samples its band more coarsely across the orientation, so a blur
         // keeps symmetric crops.
-        let one_sided = match config.crops.unwrap_or(Crops::OneSided) {
-            Crops::OneSided if params.sigma == 0.0 => one_sided_levels(&bank),
-            _ => 0,
+        let one_sided = match config.crops {
+            _ if params.sigma > 0.0 => 0,
+            None => one_sided_levels(&bank, ONE_SIDED_MIN_COEFFICIENTS),
+            Some(Crops::OneSided) => one_sided_levels(&bank, 0),
+            Some(Crops::Symmetric) => 0,
         };
         let bank = if one_sided > 0 {
             bank.one_sided(one_sided)

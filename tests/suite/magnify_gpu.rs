@@ -67,8 +67,10 @@ fn engine(exec: Execution) -> Engine {
         // The CPU reference is of the unpadded (periodic) frame: Bluestein lengths stay.
         Execution::Passes => Engine {
             fft: FftEngine::with_config(FftConfig::for_class(AdapterClass::Cpu)),
+            // One-sided crops forced (at these sizes the plan's default keeps them symmetric).
             config: EngineConfig {
                 no_fast_padding: true,
+                crops: Some(Crops::OneSided),
                 ..Default::default()
             },
         },
@@ -79,6 +81,7 @@ fn engine(exec: Execution) -> Engine {
                 dataflow: Some(Dataflow::RoundTrip),
                 no_fast_padding: true,
                 filters: Some(FilterSource::Computed),
+                crops: Some(Crops::OneSided),
                 ..Default::default()
             },
         },
@@ -230,10 +233,11 @@ fn whole_method_matches_cpu_reference() {
         p.reference = reference;
         // The engine's bank (one-sided crops on its largest levels by default) is the CPU
         // reference's; the first case also runs every crop symmetric (the reference method's).
+        // (Forced: at this size the plan's own choice is symmetric.)
         let crops: &[Option<Crops>] = if first {
-            &[None, Some(Crops::Symmetric)]
+            &[Some(Crops::OneSided), Some(Crops::Symmetric)]
         } else {
-            &[None]
+            &[Some(Crops::OneSided)]
         };
         first = false;
         let mut cpu_refs: Vec<Vec<Vec<f64>>> = Vec::new();
@@ -244,7 +248,7 @@ fn whole_method_matches_cpu_reference() {
                 fft.config.crops = c;
                 let plan = Magnifier::plan(g, &fft.fft, h, w, &p, t_len, &fft.config).unwrap();
                 // A phase blur keeps symmetric crops (σ is in their band pixels).
-                let one_sided = c.is_none() && sigma == 0.0;
+                let one_sided = c == Some(Crops::OneSided) && sigma == 0.0;
                 assert_eq!(plan.one_sided_levels > 0, one_sided, "{name}");
                 let (bank, want) = expect.get_or_insert_with(|| {
                     let bank = plan.bank().clone();

@@ -79,7 +79,9 @@ fn one_sided_crops_against_symmetric_on_the_square() {
         ..MagnifyParams::new(0.0, (4.0, 6.0), sp.fps).pyramid
     };
     let sym = FilterBank::new(h, w, &spec).unwrap();
-    let engine = sym.one_sided(one_sided_levels(&sym));
+    // The engine's levels where one-sided crops are asked for (at this size its default keeps
+    // them symmetric: the extra groups cost more than they save).
+    let engine = sym.one_sided(one_sided_levels(&sym, 0));
     let one = sym.one_sided(sym.levels);
     let ns = sym.band_coefficients();
     for (name, b) in [("the engine's", &engine), ("every level", &one)] {

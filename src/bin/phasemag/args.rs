@@ -153,8 +153,10 @@ pub struct EngineArgs {
     /// separate accumulate kernel, which reads them; `bench` prints which ran).
     #[arg(long, value_enum)]
     pub filters: Option<phasemag::pyramid::gpu::FilterSource>,
-    /// Band crops in the spectrum: one-sided (default: the largest levels' bands on the
-    /// bounding boxes of their own supports, about 0.7 of their coefficients) or symmetric
+    /// Band crops in the spectrum: one-sided (the bands of the largest levels on the bounding
+    /// boxes of their own supports, about 0.7 of their coefficients; by default only levels of
+    /// at least 2^19 coefficients, so frames below about 500×250 keep symmetric crops; named,
+    /// at any size) or symmetric
     /// about DC (the reference method's; also whenever --sigma > 0, whose σ is in those
     /// crops' band pixels).
     #[arg(long, value_enum)]
