@@ -104,12 +104,7 @@ pub fn one_sided_levels(bank: &FilterBank, min_coefficients: usize) -> usize {
     let total = bank.band_coefficients() as f64;
     (0..bank.levels)
         .take_while(|&l| {
-            let n: usize = bank
-                .bands
-                .iter()
-                .filter(|b| b.level == l)
-                .map(|b| b.crop.len())
-                .sum();
+            let n = bank.level_coefficients(l);
             n as f64 >= ONE_SIDED_MIN_SHARE * total && n >= min_coefficients
         })
         .count()

@@ -1012,6 +1012,15 @@ impl FilterBank {
         self.bands.iter().map(|b| b.crop.len()).sum()
     }
 
+    /// Coefficient count of the bands of `level` (sum of their crop areas).
+    pub fn level_coefficients(&self, level: usize) -> usize {
+        self.bands
+            .iter()
+            .filter(|b| b.level == level)
+            .map(|b| b.crop.len())
+            .sum()
+    }
+
     /// The bank with the bands of its first `levels` levels (the largest) on **one-sided
     /// crops**, the bounding boxes of their own supports instead of boxes symmetric about DC.
     ///

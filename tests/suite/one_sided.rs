@@ -92,19 +92,8 @@ fn one_sided_crops_against_symmetric_on_the_square() {
         );
     }
     for l in 0..sym.levels {
-        let count = |b: &FilterBank| -> usize {
-            b.bands
-                .iter()
-                .filter(|x| x.level == l)
-                .map(|x| x.crop.len())
-                .sum()
-        };
-        eprintln!(
-            "  level {l}: {} → {} ({:.3})",
-            count(&sym),
-            count(&one),
-            count(&one) as f64 / count(&sym) as f64
-        );
+        let (s, o) = (sym.level_coefficients(l), one.level_coefficients(l));
+        eprintln!("  level {l}: {s} → {o} ({:.3})", o as f64 / s as f64);
     }
     let truth = sp.p2p;
     for alpha in [0.0, 4.0, 8.0, 12.0] {

@@ -524,14 +524,8 @@ fn one_sided_crops_keep_the_bank() {
         let one = sym.one_sided(sym.levels);
         let per_level: Vec<String> = (0..sym.levels.min(6))
             .map(|l| {
-                let n = |b: &FilterBank| -> usize {
-                    b.bands
-                        .iter()
-                        .filter(|x| x.level == l)
-                        .map(|x| x.crop.len())
-                        .sum()
-                };
-                format!("{:.3}", n(&one) as f64 / n(&sym) as f64)
+                let r = one.level_coefficients(l) as f64 / sym.level_coefficients(l) as f64;
+                format!("{r:.3}")
             })
             .collect();
         let frac = one.band_coefficients() as f64 / sym.band_coefficients() as f64;
