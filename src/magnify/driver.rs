@@ -210,7 +210,8 @@ pub fn magnify_recording(
         )
     })?;
     job.params.validate()?;
-    let fft = FftEngine::new(gpu);
+    let fft = FftEngine::with_config(job.engine.fft_config(gpu.class()));
+    let mut one_sided_levels = 0;
     let device_bytes = match job.params.magnification {
         super::Magnification::Eulerian => {
             let plan = Magnifier::plan(
@@ -232,6 +233,7 @@ pub fn magnify_recording(
                 plan.memory.total as f64 / 1048576.0,
                 plan.memory.temporal_state as f64 / 1048576.0
             ));
+            one_sided_levels = plan.one_sided_levels;
             plan.memory.total
         }
         super::Magnification::Lagrangian(spec) => {
@@ -280,6 +282,8 @@ pub fn magnify_recording(
                     frames: 0,
                     fps: job.params.fps,
                     device_bytes,
+                    fft: *fft.config(),
+                    one_sided_levels,
                     times: MagnifyTimes::default(),
                 });
             }
@@ -334,6 +338,8 @@ pub fn magnify_recording(
         frames: range.end - start,
         fps: job.params.fps,
         device_bytes,
+        fft: *fft.config(),
+        one_sided_levels,
         times,
     })
 }
@@ -382,6 +388,11 @@ pub struct MagnifyReport {
     pub fps: f64,
     /// Device memory planned, bytes.
     pub device_bytes: u64,
+    /// The FFT configuration that ran (executions of rows and columns, tuning).
+    pub fft: crate::fft::FftConfig,
+    /// Pyramid levels (from the finest) on one-sided band crops (0: every crop symmetric
+    /// about DC, as always for Lagrangian magnification, whose field keeps symmetric crops).
+    pub one_sided_levels: usize,
     /// Where the time went.
     pub times: MagnifyTimes,
 }

@@ -85,6 +85,14 @@ pub struct EngineConfig {
     pub crops: Option<Crops>,
 }
 
+impl EngineConfig {
+    /// The FFT configuration a run follows on an adapter of `class`: [`EngineConfig::fft`]
+    /// where the caller gave one, otherwise the class's ([`FftConfig::for_class`]).
+    pub fn fft_config(&self, class: AdapterClass) -> FftConfig {
+        self.fft.unwrap_or_else(|| FftConfig::for_class(class))
+    }
+}
+
 /// A level whose bands hold less than this share of the bank's coefficients keeps its
 /// symmetric crops: one-sided crops would save under 2.5 % of the band traffic there, for three
 /// more band groups (their dispatches) per level.

@@ -516,6 +516,21 @@ pub fn write_report(
     Ok(files.written)
 }
 
+/// How the main pyramid's bands were cropped in the spectrum, for the report.
+fn crops_note(one_sided_levels: usize) -> String {
+    match one_sided_levels {
+        0 => "symmetric about DC on every level (the reference method's)".into(),
+        1 => "one-sided on the largest level (the bounding box of each band's own support), \
+              symmetric about DC below; `--crops symmetric` runs the reference method's"
+            .into(),
+        n => format!(
+            "one-sided on the {n} largest levels (the bounding boxes of the bands' own \
+             supports), symmetric about DC below; `--crops symmetric` runs the reference \
+             method's"
+        ),
+    }
+}
+
 fn report_markdown(r: &SweepResult, notes: &[String], delta_e: &[(f64, f64)]) -> String {
     let mut m = String::new();
     let _ = writeln!(m, "# phasemag α-sweep report\n");
@@ -549,6 +564,9 @@ fn report_markdown(r: &SweepResult, notes: &[String], delta_e: &[(f64, f64)]) ->
         "- Bound (Eq. 19) with λ' = {} px: α < {:.2}; α_max (Eq. 20, ε = {}) = {:.2}.",
         r.wavelength_px, r.alpha_bound, r.epsilon, r.alpha_max
     );
+    if let Some(v) = r.fidelity.first() {
+        let _ = writeln!(m, "- Band crops: {}.", crops_note(v.one_sided_levels));
+    }
     let _ = writeln!(
         m,
         "- Wall time: magnify {:.0} s, denoise {:.0} s, track {:.0} s, total {:.0} s.\n",

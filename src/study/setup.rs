@@ -98,6 +98,9 @@ pub struct StudyConfig {
     pub truth: TruthSpec,
     /// Calibration, mm per px.
     pub mm_per_px: Option<f64>,
+    /// The engine's overrides for the Eulerian magnifier (FFT execution, dataflow, band
+    /// crops, …; the Lagrangian field keeps its own).
+    pub engine: crate::magnify::EngineConfig,
 }
 
 /// Parse α values: `"A:B:STEP"` (inclusive range) or a list `"0,2,4"`.
@@ -329,6 +332,7 @@ pub fn run_study(
         truth,
         mm_per_px: c.mm_per_px,
         variants: combos[1..].to_vec(),
+        engine: c.engine,
     };
     observer.message(&format!(
         "sweep of {} α × {} enhancements × {} trackers × {} pyramids over {} frames of {}×{} on {}",

@@ -73,6 +73,9 @@ pub struct SweepParams {
     /// Further pyramids (bank, depth, padding) for the fidelity study: each is swept like
     /// `magnify.pyramid` (same α, enhancements and trackers) and reported in `fidelity.csv`.
     pub variants: Vec<PyramidSpec>,
+    /// The engine's overrides for the Eulerian magnifier (FFT execution, dataflow, band
+    /// crops, …; the Lagrangian field keeps its own).
+    pub engine: crate::magnify::EngineConfig,
 }
 
 /// Name of a pyramid variant in tables: `bank depth[ pad]`.
@@ -101,6 +104,9 @@ pub struct VariantResult {
     pub levels: usize,
     /// Grid the pyramid worked on (rows, columns), px (larger than the frame when padded).
     pub grid: (usize, usize),
+    /// Levels (from the finest) whose bands the Eulerian magnifier held on one-sided crops
+    /// (0: every crop symmetric about DC, and always for Lagrangian magnification).
+    pub one_sided_levels: usize,
     /// ψ and R² per (denoise, tracker).
     pub fits: Vec<FitRow>,
     /// Per-α rows.
@@ -298,7 +304,7 @@ pub fn run_sweep(
     let mut mp = p.magnify.clone();
     mp.alphas = p.alphas.clone();
     mp.validate()?;
-    let fft = FftEngine::new(gpu);
+    let fft = FftEngine::with_config(p.engine.fft_config(gpu.class()));
     let meter = Arc::new(PhaseMeter::new(
         gpu,
         &fft,
@@ -516,9 +522,12 @@ fn run_variant(
     let p2p = |v: &[f64]| metrics::peak_to_peak(v).unwrap_or(0.0);
     // Magnifier for all α at once; denoisers; one tracker per (α, denoise, tracker).
     let reference = Frame::grey(w, h, source.read_frame(mp.reference)?.luma());
+    let mut one_sided_levels = 0;
     let mut mag = match mp.magnification {
         Magnification::Eulerian => {
-            let mut m = Magnifier::new(gpu, fft, h, w, mp, frames)?;
+            let plan = Magnifier::plan(gpu, fft, h, w, mp, frames, &p.engine)?;
+            one_sided_levels = plan.one_sided_levels;
+            let mut m = Magnifier::from_plan(gpu, fft, plan, None, true)?;
             m.set_reference(gpu, &reference.data)?;
             Engine::Eulerian(Box::new(m))
         }
@@ -719,6 +728,7 @@ fn run_variant(
             octaves: bank.octaves,
             levels: bank.levels,
             grid: (plan.padded_height, plan.padded_width),
+            one_sided_levels,
             fits,
             rows,
             gabor,

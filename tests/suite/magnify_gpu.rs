@@ -869,3 +869,57 @@ fn phase_stage_matches_cpu() {
         eprintln!("{temporal:?}: filtered phase vs CPU f64, worst {worst:.2e} rad");
     }
 }
+
+/// `MagnifyJob::engine`'s FFT configuration reaches the run (`phasemag magnify
+/// --fft-execution` used to plan with the adapter class's and ignore it), and the report says
+/// which FFT and crops ran.
+#[test]
+fn magnify_recording_follows_the_engine_config() {
+    use phasemag::magnify::driver::{magnify_recording, MagnifyJob};
+    use phasemag::video::synth::{write_synth, SynthParams};
+    let Some(g) = gpu() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in");
+    let sp = SynthParams {
+        width: 64,
+        height: 48,
+        box_size: 16.0,
+        p2p: 1.0,
+        frames: 12,
+        ..SynthParams::default()
+    };
+    write_synth(&input, &sp).unwrap();
+    let mut p = MagnifyParams::new(5.0, (4.0, 6.0), sp.fps);
+    p.temporal = Temporal::Butterworth { order: 2 };
+    let run = |job: &MagnifyJob, name: &str| {
+        magnify_recording(
+            g,
+            &input,
+            &dir.path().join(name),
+            None,
+            job,
+            &Default::default(),
+            &phasemag::observe::Quiet,
+        )
+        .unwrap()
+    };
+    let mut job = MagnifyJob::new(p);
+    let plain = run(&job, "plain");
+    assert_eq!(plain.fft, FftConfig::for_class(g.class()));
+    // 64×48 is below the size where the plan converts levels on its own.
+    assert_eq!(plain.one_sided_levels, 0);
+    let other = match plain.fft.rows {
+        Execution::Passes => Execution::Workgroup,
+        Execution::Workgroup => Execution::Passes,
+    };
+    job.engine.fft = Some(FftConfig {
+        rows: other,
+        columns: other,
+        ..plain.fft
+    });
+    job.engine.crops = Some(Crops::OneSided);
+    let forced = run(&job, "forced");
+    assert_eq!((forced.fft.rows, forced.fft.columns), (other, other));
+    assert!(forced.one_sided_levels >= 1, "{}", forced.one_sided_levels);
+    assert_eq!(forced.frames, sp.frames);
+}

@@ -30,6 +30,9 @@ fn reduced_sweep_writes_a_consistent_report() {
             "20",
             "--trackers",
             "centroid,klt,phase",
+            // 200×100 is below the size where the plan converts levels on its own.
+            "--crops",
+            "one-sided",
         ])
         .output()
         .unwrap();
@@ -69,6 +72,12 @@ fn reduced_sweep_writes_a_consistent_report() {
     assert!(
         md.contains("1.221") && md.contains("Findings"),
         "report lacks the paper's Table 2"
+    );
+    let converted = summary["fidelity"][0]["one_sided_levels"].as_u64().unwrap();
+    assert!(converted >= 1, "{converted} one-sided levels");
+    assert!(
+        md.contains("Band crops: one-sided on the"),
+        "report lacks the crops"
     );
     // report.html beside it: the same report, self-contained (every figure embedded).
     let html = std::fs::read_to_string(out.join("report.html")).unwrap();

@@ -691,6 +691,8 @@ pub struct SweepArgs {
     #[command(flatten)]
     pub denoise_opts: DenoiseOpts,
     #[command(flatten)]
+    pub engine: EngineArgs,
+    #[command(flatten)]
     pub limits: InputLimits,
 }
 
@@ -775,9 +777,11 @@ impl EngineArgs {
         c
     }
 
-    pub fn config(&self) -> EngineConfig {
+    /// The engine's overrides on an adapter of `class` (the FFT's configuration only where
+    /// --fft-execution names one).
+    pub fn config(&self, class: phasemag::gpu::AdapterClass) -> EngineConfig {
         EngineConfig {
-            fft: None,
+            fft: self.fft_execution.map(|_| self.fft_config(class)),
             dataflow: self.dataflow,
             no_fast_padding: self.no_fast_padding,
             no_coefficient_cache: self.no_coefficient_cache,

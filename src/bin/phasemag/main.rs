@@ -90,9 +90,9 @@ fn magnify(c: &MagnifyCmd) -> Result<()> {
     job.denoise = d.method(a.denoise)?;
     job.range = a.frames.clone();
     job.warmup = a.warmup;
-    job.engine = a.engine.config();
     job.resume = c.resume;
     let gpu = open_gpu(Default::default())?;
+    job.engine = a.engine.config(gpu.class());
     let fps = a.temporal.fps;
     let lim = c.limits.limits();
     let r = phasemag::magnify::driver::magnify_recording(
@@ -183,8 +183,13 @@ fn sweep(a: &SweepArgs) -> Result<()> {
         wavelength: a.wavelength,
         truth,
         mm_per_px: a.mm_per_px,
+        engine: Default::default(),
     };
     let gpu = open_gpu(Default::default())?;
+    let config = study::StudyConfig {
+        engine: a.engine.config(gpu.class()),
+        ..config
+    };
     let out = study::run_study(&gpu, &config, &a.output, &Bars::default())?;
     save_pipelines(&gpu);
     eprintln!(
@@ -201,7 +206,6 @@ fn bench_cmd(a: &BenchArgs) -> Result<()> {
     c.params.pyramid = a.pyramid.spec()?;
     c.params.temporal = temporal(a.temporal, a.order);
     c.params.state_precision = a.state_precision;
-    c.engine = a.engine.config();
     let gpu = open_gpu(GpuOptions {
         time_dispatches: a.time_dispatches,
         ..Default::default()
@@ -210,6 +214,7 @@ fn bench_cmd(a: &BenchArgs) -> Result<()> {
         .plan
         .map(phasemag::gpu::DeviceLimits::profile)
         .unwrap_or(gpu.limits());
+    c.engine = a.engine.config(limits.class);
     c.fft = Some(a.engine.fft_config(limits.class));
     if a.plan.is_some() || a.model_only {
         let plan = bench::model_bench(&c, &limits)?;
