@@ -137,6 +137,7 @@ def magnify(
     magnification: str = "eulerian",
     field_step: int = 8,
     field_radius: float = 16.0,
+    crops: Optional[str] = None,
 ) -> np.ndarray:
     """Phase-based magnification of a whole clip, as ``phasemag magnify``.
 
@@ -147,14 +148,16 @@ def magnify(
     in px; denoise: None, "wiener" (window, noise) or "tvd" (lambda_, tol, max_iter);
     magnification: "eulerian" (the paper's, sub-band phase) or "lagrangian" (the phase
     displacement field on a grid every ``field_step`` px, windows of ``field_radius`` px,
-    band-passed, the content moved by α times it). Returns float32 frames in [0, 1], the
-    input's shape.
+    band-passed, the content moved by α times it); crops: band crops in the spectrum, None
+    (the plan's choice: one-sided on the largest levels of frames from about 500×250 up),
+    "one-sided" (at any size) or "symmetric" (the reference method's). Returns float32 frames
+    in [0, 1], the input's shape.
     """
     return _phasemag.magnify(
         _frames(frames), float(alpha), (float(band[0]), float(band[1])), fps, pyramid,
         orientations, depth, temporal, order, sigma, attenuate, reference_frame, keep_highpass,
         denoise, tuple(window), noise, lambda_, tol, max_iter, magnification, int(field_step),
-        float(field_radius),
+        float(field_radius), crops,
     )
 
 
@@ -244,7 +247,8 @@ def sweep(output: "os.PathLike[str] | str", input: "Optional[os.PathLike[str] | 
     frames (the built-in synthetic), max_iter (TVD), magnifications ("eulerian",
     "lagrangian" or both: each method's report in a folder named after it, the tables of
     every method in the top-level CSVs' ``magnification`` column), field_step and field_radius
-    (px, the Lagrangian field). ``input`` None: the Table 1 synthetic.
+    (px, the Lagrangian field), crops (None, "one-sided" or "symmetric": the Eulerian
+    magnifier's band crops, as ``magnify``). ``input`` None: the Table 1 synthetic.
     """
     out = _phasemag.sweep(
         os.fspath(output), None if input is None else os.fspath(input), **options

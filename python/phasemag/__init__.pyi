@@ -45,6 +45,10 @@ def magnify(
     lambda_: float = 0.2,
     tol: float = 1e-4,
     max_iter: int = 300,
+    magnification: str = "eulerian",
+    field_step: int = 8,
+    field_radius: float = 16.0,
+    crops: Optional[str] = None,
 ) -> npt.NDArray[np.float32]: ...
 
 class Magnifier:

@@ -415,6 +415,19 @@ fn params(
 
 /// A magnification method by name (`"eulerian"`, `"lagrangian"` with its field's grid step and
 /// window half-width, px).
+/// Band crops by name (`None`: the plan's choice).
+fn crops_of(name: Option<&str>) -> PyResult<Option<phasemag::pyramid::Crops>> {
+    use phasemag::pyramid::Crops;
+    match name {
+        None => Ok(None),
+        Some("one-sided") => Ok(Some(Crops::OneSided)),
+        Some("symmetric") => Ok(Some(Crops::Symmetric)),
+        Some(c) => Err(PyValueError::new_err(format!(
+            "invalid crops: {c:?}; use \"one-sided\" or \"symmetric\""
+        ))),
+    }
+}
+
 fn magnification_of(
     name: &str,
     step_px: usize,
@@ -460,7 +473,7 @@ fn denoise_of(
 
 /// Magnify a clip; float32 frames in [0, 1], same shape as the input.
 #[pyfunction]
-#[pyo3(signature = (frames, alpha, band, fps=None, pyramid="half-octave", orientations=None, depth="auto", temporal="ideal", order=2, sigma=0.0, attenuate=false, reference_frame=0, keep_highpass=false, denoise=None, window=(15, 15), noise=None, lambda_=0.2, tol=1e-4, max_iter=300, magnification="eulerian", field_step=8, field_radius=16.0))]
+#[pyo3(signature = (frames, alpha, band, fps=None, pyramid="half-octave", orientations=None, depth="auto", temporal="ideal", order=2, sigma=0.0, attenuate=false, reference_frame=0, keep_highpass=false, denoise=None, window=(15, 15), noise=None, lambda_=0.2, tol=1e-4, max_iter=300, magnification="eulerian", field_step=8, field_radius=16.0, crops=None))]
 #[allow(clippy::too_many_arguments)]
 fn magnify<'py>(
     py: Python<'py>,
@@ -486,8 +499,10 @@ fn magnify<'py>(
     magnification: &str,
     field_step: usize,
     field_radius: f64,
+    crops: Option<&str>,
 ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
     let den = denoise_of(denoise, window, noise, lambda_, tol, max_iter)?;
+    let crops = crops_of(crops)?;
     let method = magnification_of(magnification, field_step, field_radius)?;
     let (data, shape) = with_input(frames, |input| {
         let (t_len, h, w, c) = input.dims();
@@ -515,6 +530,7 @@ fn magnify<'py>(
         p.validate().map_err(py_err)?;
         let mut job = phasemag::magnify::driver::MagnifyJob::new(p);
         job.denoise = den;
+        job.engine.crops = crops;
         let g = gpu()?;
         let n = h * w * c;
         let result = interruptible(py, |cancel| {
@@ -906,7 +922,7 @@ fn denoise<'py>(
 /// The α-sweep study into `output`; returns the report folder (the Python side reads its
 /// tables).
 #[pyfunction]
-#[pyo3(signature = (output, input=None, alphas="0:12:1", band=None, fps=None, pyramid="half-octave", pyramids=None, depths=None, denoise="none,wiener,tvd", trackers="centroid,centroid-weighted,klt,phase", roi=None, axis=None, epsilon=1.0, wavelength=None, truth=None, reference=None, mm_per_px=None, scale=1.0, frames=None, max_iter=300, magnifications="eulerian", field_step=8, field_radius=16.0))]
+#[pyo3(signature = (output, input=None, alphas="0:12:1", band=None, fps=None, pyramid="half-octave", pyramids=None, depths=None, denoise="none,wiener,tvd", trackers="centroid,centroid-weighted,klt,phase", roi=None, axis=None, epsilon=1.0, wavelength=None, truth=None, reference=None, mm_per_px=None, scale=1.0, frames=None, max_iter=300, magnifications="eulerian", field_step=8, field_radius=16.0, crops=None))]
 #[allow(clippy::too_many_arguments)]
 fn sweep(
     py: Python<'_>,
@@ -933,6 +949,7 @@ fn sweep(
     magnifications: &str,
     field_step: usize,
     field_radius: f64,
+    crops: Option<&str>,
 ) -> PyResult<std::path::PathBuf> {
     use phasemag::study;
     use phasemag::util::parse_list as list;
@@ -984,6 +1001,10 @@ fn sweep(
         truth: study::TruthSpec::from_files(truth.as_deref(), reference.as_deref())
             .map_err(py_err)?,
         mm_per_px,
+        engine: phasemag::magnify::EngineConfig {
+            crops: crops_of(crops)?,
+            ..Default::default()
+        },
     };
     let g = gpu()?;
     interruptible(py, |cancel| {

@@ -79,6 +79,27 @@ def test_magnify_equals_the_cli(clip, tmp_path, temporal):
     assert np.abs(got3 - got).max() <= 1e-6
 
 
+def test_crops_equal_the_cli(clip, tmp_path):
+    # 64×48 is below the plan's size for one-sided crops: the default is symmetric, and
+    # "one-sided" forces them, as the CLI's --crops does.
+    frames = frames_of(clip)
+    args = dict(alpha=8, band=(4, 6), fps=25, temporal="butterworth", pyramid="octave")
+    default = phasemag.magnify(frames, **args)
+    symmetric = phasemag.magnify(frames, crops="symmetric", **args)
+    np.testing.assert_array_equal(default, symmetric)
+    out = tmp_path / "cli"
+    cli("magnify", clip, "-o", out, "--alpha", 8, "--band", "4,6", "--temporal", "butterworth",
+        "--pyramid", "octave", "--crops", "one-sided")
+    one_sided = phasemag.magnify(frames, crops="one-sided", **args)
+    assert np.abs(one_sided - frames_of(out)).max() <= 1e-5
+    # The method change (what the amplification spreads beyond a band's own support aliases
+    # differently on a tight crop): small, but not nothing.
+    diff = np.abs(one_sided - symmetric).max()
+    assert 0 < diff < 0.02, diff
+    with pytest.raises(ValueError, match="crops"):
+        phasemag.magnify(frames, crops="tight", **args)
+
+
 def test_lagrangian_magnify_equals_the_cli(clip, tmp_path):
     out = tmp_path / "cli"
     cli("magnify", clip, "-o", out, "--alpha", 8, "--band", "4,6", "--magnification",
@@ -198,6 +219,9 @@ def test_sigint_during_magnify_raises_keyboard_interrupt(tmp_path):
     code = (
         "import numpy as np, phasemag, sys\n"
         "f = np.random.default_rng(0).random((1000, 128, 128), dtype=np.float32)\n"
+        # The software driver compiles a kernel at its first dispatch, which no signal
+        # interrupts: a short run first, so a cold shader cache is warm before the long one.
+        "phasemag.magnify(f[:20], alpha=5, band=(4, 6), fps=25, temporal='butterworth')\n"
         "print('started', flush=True)\n"
         "try:\n"
         "    phasemag.magnify(f, alpha=5, band=(4, 6), fps=25, temporal='butterworth')\n"
@@ -207,7 +231,7 @@ def test_sigint_during_magnify_raises_keyboard_interrupt(tmp_path):
     )
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     assert p.stdout.readline().strip() == "started"
-    time.sleep(8.0)  # past the set-up (kernel compilation is not interruptible)
+    time.sleep(4.0)  # past the set-up (pipeline creation is not interruptible)
     sent = time.monotonic()
     p.send_signal(signal.SIGINT)
     out, _ = p.communicate(timeout=30)
