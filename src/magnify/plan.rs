@@ -67,7 +67,10 @@ pub enum Dataflow {
 pub struct EngineConfig {
     /// FFT execution and tuning; `None`: by adapter class ([`FftConfig::for_class`]).
     pub fft: Option<FftConfig>,
-    /// Dataflow for every group where it can run; `None`: the plan's choice.
+    /// Dataflow for every group where it can run; `None`: the plan's choice. Several α or a
+    /// phase blur run separate whatever is asked; the ideal filter's synthesis from its
+    /// coefficient cache runs fused unless separate is asked (which keeps no cache; with
+    /// [`EngineConfig::no_coefficient_cache`] round-trip runs there).
     pub dataflow: Option<Dataflow>,
     /// Never pad Bluestein lengths to 7-smooth sizes (the reference method's grid).
     pub no_fast_padding: bool,

@@ -401,9 +401,16 @@ pub fn run_modes(
             ),
         ));
     }
-    let pts = match &p.points {
-        Some(v) => v.clone(),
-        None => crate::field::grid_points(info.width, info.height, p.roi, p.grid)?,
+    let pts = match (&p.points, p.roi) {
+        (Some(_), Some(_)) => {
+            return Err(Error::param(
+                "roi",
+                "a region and a points file both choose the points: give --roi (a grid over \
+                 it) or --points, not both",
+            ))
+        }
+        (Some(v), None) => v.clone(),
+        (None, roi) => crate::field::grid_points(info.width, info.height, roi, p.grid)?,
     };
     let staging = crate::video::writer::Staging::new(output, true)?;
     let dir = staging.path().to_path_buf();
@@ -708,7 +715,15 @@ pub fn run_modes(
     };
     drop(field);
     if p.magnify_modes {
-        magnify_modes(gpu, &fft, source, &dir, &result, observer)?;
+        magnify_modes(
+            gpu,
+            &fft,
+            source,
+            &dir,
+            &result,
+            p.reference_frame,
+            observer,
+        )?;
     }
     result.seconds = t0.elapsed().as_secs_f64();
     write::write_all(&dir, &result, &reference, p, input, observer)?;
@@ -741,6 +756,7 @@ fn magnify_modes(
     source: &mut dyn FrameSource,
     dir: &Path,
     r: &ModesResult,
+    reference_frame: usize,
     observer: &dyn Observer,
 ) -> Result<()> {
     use crate::magnify::{MagnifyParams, Temporal};
@@ -759,6 +775,8 @@ fn magnify_modes(
         let alpha = bound_alpha(&r.densities, a, z, df, r.level);
         let mut params = MagnifyParams::new(alpha, band, r.fps);
         params.temporal = Temporal::Butterworth { order: 2 };
+        // The phase difference against the frame the field was measured against.
+        params.reference = reference_frame;
         let job = crate::magnify::driver::MagnifyJob::new(params);
         let out = dir.join(format!("magnified_mode_{}", m.mode));
         let opts = crate::video::writer::SinkOptions {

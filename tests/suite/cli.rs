@@ -141,6 +141,21 @@ fn magnify_bad_input() {
         (vec!["--depth", "+40"], "pad"),
         (vec!["--pad", "mirror"], "pad"),
         (vec!["--state-precision", "f16"], "butterworth"),
+        // The Eulerian method's options with the Lagrangian method: refused, not unused.
+        (
+            vec![
+                "--magnification",
+                "lagrangian",
+                "--attenuate",
+                "--sigma",
+                "2",
+            ],
+            "--sigma, --attenuate are the eulerian method's",
+        ),
+        (
+            vec!["--magnification", "lagrangian", "--crops", "symmetric"],
+            "--crops is the eulerian method's",
+        ),
     ] {
         let e = one_line_failure(
             pm().args([

@@ -598,6 +598,13 @@ fn modes_bad_input_is_one_clear_line() {
         e.contains("point 1 at (170, 10) px is outside the 160×96 frame"),
         "{e}"
     );
+    // A region and a points file both choose the points (the region used to be dropped).
+    std::fs::write(&pts, "point,x_px,y_px,masked\n0,68,36,0\n1,92,60,0\n").unwrap();
+    let e = one_line_failure(
+        &mut run(&["--points", pts.to_str().unwrap(), "--roi", "40,20,80,56"]),
+        &out,
+    );
+    assert!(e.contains("give --roi (a grid over it) or --points"), "{e}");
 }
 
 #[test]

@@ -136,7 +136,10 @@ pub struct EngineArgs {
     #[arg(long, value_enum)]
     pub fft_execution: Option<phasemag::fft::Execution>,
     /// Dataflow of every band group that can run it (default: round-trip on GPUs, fused on
-    /// CPU adapters; separate with several α or a phase blur).
+    /// CPU adapters; separate with several α or a phase blur, so always in `sweep`). The ideal
+    /// filter's synthesis from kept coefficients has no build to fuse with and runs fused
+    /// whatever is asked, except separate, which keeps none; --no-coefficient-cache lets
+    /// round-trip run there.
     #[arg(long, value_enum)]
     pub dataflow: Option<Dataflow>,
     /// Keep frame sizes with prime factors above 7 unpadded (Bluestein transforms; default:
@@ -800,7 +803,49 @@ impl MagnifyArgs {
         p.state_precision = self.state_precision;
         p.state_budget_bytes = self.max_state_mib.saturating_mul(1 << 20);
         p.magnification = self.field.magnification(&self.magnification)?;
+        if let phasemag::magnify::Magnification::Lagrangian(_) = p.magnification {
+            let eulerian = self.eulerian_only();
+            if !eulerian.is_empty() {
+                return Err(phasemag::Error::param(
+                    "magnification",
+                    format!(
+                        "{} {} the Eulerian method's and not used by --magnification \
+                         lagrangian (its field has its own octave pyramid): drop {}",
+                        eulerian.join(", "),
+                        if eulerian.len() == 1 { "is" } else { "are" },
+                        if eulerian.len() == 1 { "it" } else { "them" }
+                    ),
+                ));
+            }
+        }
         Ok(p)
+    }
+
+    /// The Eulerian method's options given away from their defaults (Lagrangian
+    /// magnification ignores them).
+    fn eulerian_only(&self) -> Vec<&'static str> {
+        let (y, e) = (&self.pyramid, &self.engine);
+        [
+            (y.pyramid != Pyramid::HalfOctave, "--pyramid"),
+            (y.orientations.is_some(), "--orientations"),
+            (y.depth.is_some(), "--depth"),
+            (y.pad != "none" || y.pad_px.is_some(), "--pad"),
+            (self.temporal.sigma != 0.0, "--sigma"),
+            (self.keep_highpass, "--keep-highpass"),
+            (self.attenuate, "--attenuate"),
+            (
+                self.state_precision != StatePrecision::F32,
+                "--state-precision",
+            ),
+            (e.dataflow.is_some(), "--dataflow"),
+            (e.no_fast_padding, "--no-fast-padding"),
+            (e.no_coefficient_cache, "--no-coefficient-cache"),
+            (e.filters.is_some(), "--filters"),
+            (e.crops.is_some(), "--crops"),
+        ]
+        .into_iter()
+        .filter_map(|(given, name)| given.then_some(name))
+        .collect()
     }
 }
 

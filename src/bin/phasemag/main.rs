@@ -144,6 +144,9 @@ fn track_cmd(a: &TrackArgs) -> Result<()> {
         gpu.as_ref(),
         &Bars::default(),
     )?;
+    if let Some(g) = &gpu {
+        save_pipelines(g);
+    }
     show(&s, a.json);
     Ok(())
 }
@@ -349,6 +352,7 @@ fn run(cli: Cli) -> Result<()> {
                 &lim,
                 &Bars::default(),
             )?;
+            save_pipelines(&gpu);
             eprintln!("phasemag: {}", s.to_string().replace('\n', "\nphasemag: "));
         }
         Command::Probe(c) => show(&video::probe(&c.input, &c.limits.limits())?, c.json),
