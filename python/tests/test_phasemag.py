@@ -162,6 +162,10 @@ def test_sweep_returns_its_tables(tmp_path):
                        magnifications="eulerian,lagrangian")
     assert Path(r["report"], "report.md").is_file()
     assert Path(r["report"], "lagrangian", "report.html").is_file()
+    # The crops are the Eulerian magnifier's; the Lagrangian field has its own pyramid.
+    eulerian = Path(r["report"], "eulerian", "report.md").read_text()
+    lagrangian = Path(r["report"], "lagrangian", "report.md").read_text()
+    assert "Band crops: symmetric about DC" in eulerian and "Band crops" not in lagrangian
     assert sorted(r["sweep"]["alpha"]) == [0, 0, 0, 0, 3, 3, 3, 3]
     assert set(r["sweep"]["magnification"]) == {"eulerian", "lagrangian"}
     assert set(r["fits"]["role"]) == {"independent", "consistency check"}

@@ -564,7 +564,8 @@ fn report_markdown(r: &SweepResult, notes: &[String], delta_e: &[(f64, f64)]) ->
         "- Bound (Eq. 19) with λ' = {} px: α < {:.2}; α_max (Eq. 20, ε = {}) = {:.2}.",
         r.wavelength_px, r.alpha_bound, r.epsilon, r.alpha_max
     );
-    if let Some(v) = r.fidelity.first() {
+    // The Lagrangian field has its own pyramid: crops are the Eulerian magnifier's.
+    if let (Some(v), false) = (r.fidelity.first(), r.magnification == "lagrangian") {
         let _ = writeln!(m, "- Band crops: {}.", crops_note(v.one_sided_levels));
     }
     let _ = writeln!(
