@@ -268,7 +268,8 @@ def modes(frames: Any, output: "os.PathLike[str] | str", **options: Any) -> Dict
 
     ``frames``: a path (any recording ``open`` reads), a ``Recording`` or a numpy array
     (T, H, W[, 3]) of uint8/uint16/float32 (then give ``fps``). options (the CLI's names with
-    ``_``): fps (frames/s), roi (x, y, w, h px), grid (px, 8), points (a list of (x, y) px),
+    ``_``): fps (frames/s), roi (x, y, w, h px) and grid (px, 8), or points (a list of (x, y)
+    px) instead of both,
     axis ("x", "y", "both"), level, band ((lo, hi) Hz), max_modes (10), segment (frames),
     mm_per_px, reference_frame (0), gifs (True), magnify_modes (False: a magnified clip
     per mode in ``output/magnified_mode_N``).

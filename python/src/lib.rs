@@ -413,8 +413,6 @@ fn params(
     Ok(p)
 }
 
-/// A magnification method by name (`"eulerian"`, `"lagrangian"` with its field's grid step and
-/// window half-width, px).
 /// Band crops by name (`None`: the plan's choice).
 fn crops_of(name: Option<&str>) -> PyResult<Option<phasemag::pyramid::Crops>> {
     use phasemag::pyramid::Crops;
@@ -428,6 +426,8 @@ fn crops_of(name: Option<&str>) -> PyResult<Option<phasemag::pyramid::Crops>> {
     }
 }
 
+/// A magnification method by name (`"eulerian"`, `"lagrangian"` with its field's grid step and
+/// window half-width, px).
 fn magnification_of(
     name: &str,
     step_px: usize,
@@ -504,6 +504,12 @@ fn magnify<'py>(
     let den = denoise_of(denoise, window, noise, lambda_, tol, max_iter)?;
     let crops = crops_of(crops)?;
     let method = magnification_of(magnification, field_step, field_radius)?;
+    if crops.is_some() && matches!(method, phasemag::magnify::Magnification::Lagrangian(_)) {
+        return Err(PyValueError::new_err(
+            "invalid crops: band crops are the Eulerian method's; the Lagrangian field has its \
+             own pyramid (drop crops=)",
+        ));
+    }
     let (data, shape) = with_input(frames, |input| {
         let (t_len, h, w, c) = input.dims();
         let fps = fps.or(input.fps()).ok_or_else(|| {

@@ -98,6 +98,8 @@ def test_crops_equal_the_cli(clip, tmp_path):
     assert 0 < diff < 0.02, diff
     with pytest.raises(ValueError, match="crops"):
         phasemag.magnify(frames, crops="tight", **args)
+    with pytest.raises(ValueError, match="Eulerian method's"):
+        phasemag.magnify(frames, crops="symmetric", magnification="lagrangian", **args)
 
 
 def test_lagrangian_magnify_equals_the_cli(clip, tmp_path):

@@ -405,8 +405,8 @@ pub fn run_modes(
         (Some(_), Some(_)) => {
             return Err(Error::param(
                 "roi",
-                "a region and a points file both choose the points: give --roi (a grid over \
-                 it) or --points, not both",
+                "a region and a list of points both choose the points: give a region (a grid \
+                 over it) or the points, not both",
             ))
         }
         (Some(v), None) => v.clone(),
@@ -684,8 +684,12 @@ pub fn run_modes(
             let a = ((b.low_hz / df).ceil() as usize).max(lo);
             let z = ((b.high_hz / df).floor() as usize).min(hi);
             let alpha = bound_alpha(&psd, a, z, df, level);
+            let reference = match p.reference_frame {
+                0 => String::new(),
+                r => format!(" --reference-frame {r}"),
+            };
             format!(
-                "phasemag magnify {input} -o magnified-{:.1}hz --alpha {alpha} --band {:.3},{:.3} --fps {fps}",
+                "phasemag magnify {input} -o magnified-{:.1}hz --alpha {alpha} --band {:.3},{:.3} --fps {fps}{reference}",
                 b.frequency_hz, b.low_hz, b.high_hz
             )
         })

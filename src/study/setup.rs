@@ -98,8 +98,9 @@ pub struct StudyConfig {
     pub truth: TruthSpec,
     /// Calibration, mm per px.
     pub mm_per_px: Option<f64>,
-    /// The engine's overrides for the Eulerian magnifier (FFT execution, dataflow, band
-    /// crops, …; the Lagrangian field keeps its own).
+    /// The engine's overrides: the FFT's configuration for every transform of the study
+    /// (magnifiers, the Lagrangian field, the phase tracker); dataflow, padding, coefficient
+    /// cache, filters and band crops for the Eulerian magnifier.
     pub engine: crate::magnify::EngineConfig,
 }
 
@@ -399,6 +400,7 @@ pub fn run_study(
             "trackers": params.trackers.iter().map(|t| t.name()).collect::<Vec<_>>(),
             "input": match &c.input { StudyInput::Recording(p) => Some(p.clone()), _ => None },
             "scale": match &c.input { StudyInput::Builtin { scale, .. } => Some(*scale), _ => None },
+            "engine": c.engine,
         },
         "notes": notes,
     });

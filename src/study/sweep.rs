@@ -73,8 +73,9 @@ pub struct SweepParams {
     /// Further pyramids (bank, depth, padding) for the fidelity study: each is swept like
     /// `magnify.pyramid` (same α, enhancements and trackers) and reported in `fidelity.csv`.
     pub variants: Vec<PyramidSpec>,
-    /// The engine's overrides for the Eulerian magnifier (FFT execution, dataflow, band
-    /// crops, …; the Lagrangian field keeps its own).
+    /// The engine's overrides: the FFT's configuration for every transform of the study
+    /// (magnifiers, the Lagrangian field, the phase tracker); dataflow, padding, coefficient
+    /// cache, filters and band crops for the Eulerian magnifier.
     pub engine: crate::magnify::EngineConfig,
 }
 

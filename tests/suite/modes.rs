@@ -604,7 +604,10 @@ fn modes_bad_input_is_one_clear_line() {
         &mut run(&["--points", pts.to_str().unwrap(), "--roi", "40,20,80,56"]),
         &out,
     );
-    assert!(e.contains("give --roi (a grid over it) or --points"), "{e}");
+    assert!(
+        e.contains("give a region (a grid over it) or the points"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -306,7 +306,8 @@ pub struct ModesCmd {
     /// Output directory (created; appears complete or not at all).
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Region of interest "x,y,w,h" in px (default: the whole frame).
+    /// Region of interest "x,y,w,h" in px, covered by the grid (default: the whole frame; not
+    /// with --points).
     #[arg(long)]
     pub roi: Option<String>,
     /// Grid step in px; also each point's window half-width.
@@ -821,8 +822,8 @@ impl MagnifyArgs {
         Ok(p)
     }
 
-    /// The Eulerian method's options given away from their defaults (Lagrangian
-    /// magnification ignores them).
+    /// The Eulerian method's options that were given (those with a default value: changed
+    /// from it); Lagrangian magnification does not use them.
     fn eulerian_only(&self) -> Vec<&'static str> {
         let (y, e) = (&self.pyramid, &self.engine);
         [
