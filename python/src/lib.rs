@@ -413,19 +413,6 @@ fn params(
     Ok(p)
 }
 
-/// Band crops by name (`None`: the plan's choice).
-fn crops_of(name: Option<&str>) -> PyResult<Option<phasemag::pyramid::Crops>> {
-    use phasemag::pyramid::Crops;
-    match name {
-        None => Ok(None),
-        Some("one-sided") => Ok(Some(Crops::OneSided)),
-        Some("symmetric") => Ok(Some(Crops::Symmetric)),
-        Some(c) => Err(PyValueError::new_err(format!(
-            "invalid crops: {c:?}; use \"one-sided\" or \"symmetric\""
-        ))),
-    }
-}
-
 /// A magnification method by name (`"eulerian"`, `"lagrangian"` with its field's grid step and
 /// window half-width, px).
 fn magnification_of(
@@ -502,7 +489,7 @@ fn magnify<'py>(
     crops: Option<&str>,
 ) -> PyResult<Bound<'py, PyArrayDyn<f32>>> {
     let den = denoise_of(denoise, window, noise, lambda_, tol, max_iter)?;
-    let crops = crops_of(crops)?;
+    let crops: Option<phasemag::pyramid::Crops> = crops.map(parse).transpose()?;
     let method = magnification_of(magnification, field_step, field_radius)?;
     if crops.is_some() && matches!(method, phasemag::magnify::Magnification::Lagrangian(_)) {
         return Err(PyValueError::new_err(
@@ -1008,7 +995,7 @@ fn sweep(
             .map_err(py_err)?,
         mm_per_px,
         engine: phasemag::magnify::EngineConfig {
-            crops: crops_of(crops)?,
+            crops: crops.map(parse).transpose()?,
             ..Default::default()
         },
     };

@@ -52,6 +52,21 @@ pub enum Crops {
     OneSided,
 }
 
+impl std::str::FromStr for Crops {
+    type Err = Error;
+    /// Crops by their command-line name (`one-sided`, `symmetric`).
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim() {
+            "one-sided" => Ok(Crops::OneSided),
+            "symmetric" => Ok(Crops::Symmetric),
+            other => Err(Error::param(
+                "crops",
+                format!("{other:?}: use one-sided or symmetric"),
+            )),
+        }
+    }
+}
+
 /// Which filter bank.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]

@@ -218,7 +218,7 @@ fn bench_cmd(a: &BenchArgs) -> Result<()> {
         .map(phasemag::gpu::DeviceLimits::profile)
         .unwrap_or(gpu.limits());
     c.engine = a.engine.config(limits.class);
-    c.fft = Some(a.engine.fft_config(limits.class));
+    c.fft = Some(c.engine.fft_config(limits.class));
     if a.plan.is_some() || a.model_only {
         let plan = bench::model_bench(&c, &limits)?;
         if a.json {
