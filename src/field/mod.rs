@@ -8,7 +8,7 @@
 //! (`shaders/phase_field.wgsl`) right after the pyramid is built on the GPU and a dispatch per
 //! group has computed every band pixel's phase slopes once (`shaders/phase_grad.wgsl`; the
 //! windows overlap and share them). Two levels are used,
-//! coarse to fine: the level above the measurement level `L` gives a prior (it follows motions
+//! coarse to fine: the level an octave above the measurement level `L` gives a prior (it follows motions
 //! of more than a band pixel), then two solves at level `L` refine it. With warped windows
 //! ([`FieldOptions::warped`]) the first two solves read the current band with a two-tap
 //! Lanczos kernel ([`PREDICTOR_LOBES`]) and the last with eight taps ([`LANCZOS_LOBES`]).
@@ -22,7 +22,12 @@
 //!   structure carries its edges and texture; among the levels whose wavelength `4 · 2^L` px
 //!   is at most the window's half-width (level 0 when none is), since a band's filters reach
 //!   about two to three wavelengths and a coarser level would report a strong edge's motion at points
-//!   beside it.
+//!   beside it. Wavelengths come from the bank ([`level_wavelengths`]); levels finer than
+//!   [`MIN_WAVELENGTH_PX`] are not considered. The reference's pyramid is built for the levels
+//!   the rule may choose and their priors only, and once `L` is chosen every frame's pyramid
+//!   computes the two measuring levels' bands only ([`PhaseMeter::with_levels`]): on the
+//!   Table 1 clip (1000×500, octave bank, `L` = 2) the finest two levels, most of the
+//!   pyramid's work, are never computed.
 //! * **Frame.** Displacements are in the reference frame's pixels, x right and y down, as every
 //!   tracker reports them.
 
@@ -35,7 +40,7 @@ use crate::error::{Error, Result};
 use crate::fft::FftEngine;
 use crate::frame::Frame;
 use crate::gpu::{Access, Batch, BindingDecl, Bindings, Gpu, GpuBuffer, Kernel, KernelSource};
-use crate::pyramid::{Pyramid, PyramidSpec};
+use crate::pyramid::{FilterBank, Pyramid, PyramidSpec};
 use crate::shaders::{self, Const};
 use crate::track::phase::PhaseMeter;
 use crate::track::Roi;
@@ -68,6 +73,9 @@ const SUMS: usize = 6;
 pub const AMPLITUDE_FLOOR: f64 = 2e-3;
 /// ... or below this fraction of the largest point's.
 pub const AMPLITUDE_FRACTION: f64 = 0.1;
+
+/// The finest wavelength the level rule considers, frame px (the octave bank's level 0).
+pub const MIN_WAVELENGTH_PX: f64 = 4.0;
 
 /// Lobes of the warped read's Lanczos kernel (taps per axis: twice as many). On the full-size
 /// flat Table 1 square the field's RMS error was 0.0221 px with 3 lobes, 0.0159 px with 4 and
@@ -320,6 +328,10 @@ pub struct PhaseField<'g> {
     points: Vec<FieldPoint>,
     active: Vec<usize>,
     level: usize,
+    /// The coarse prior's level (an octave above `level`; `level` itself when none is).
+    prior: usize,
+    /// Wavelength of the measurement level at its radial peak, frame px.
+    wavelength: f64,
     width: usize,
     height: usize,
     prev: Vec<[f64; 2]>,
@@ -354,7 +366,48 @@ impl<'g> PhaseField<'g> {
                 ));
             }
         }
-        let meter = PhaseMeter::new(gpu, fft, h, w, &opts.pyramid)?;
+        // The levels to survey on the reference: those the level rule may choose (below), or
+        // the one given, and the priors of those; the other levels' bands are never computed.
+        let bank = FilterBank::new(h, w, &opts.pyramid)?;
+        let levels = bank.levels;
+        // Levels whose wavelength (at the radial profile's peak; 4 · 2^l px for the octave
+        // bank) fits the window's half-width, so a point's displacement is its own window's and
+        // not a strong edge's nearby (the filters reach about two to three wavelengths).
+        let wavelengths = level_wavelengths(&bank);
+        let candidates: Vec<usize> = match opts.level {
+            Some(l) if l >= levels => {
+                return Err(Error::param(
+                    "level",
+                    format!("{l} is beyond the pyramid's {levels} levels (0 = finest)"),
+                ))
+            }
+            Some(l) => vec![l],
+            None => {
+                // No band finer than the octave bank's finest (4 px): finer ones sit in the
+                // spectrum's Nyquist corners, cut by the grid, where noise and aliasing lead.
+                let fine_enough = |l: usize| wavelengths[l] >= MIN_WAVELENGTH_PX * (1.0 - 1e-6);
+                let c: Vec<usize> = (0..levels)
+                    .filter(|&l| fine_enough(l) && wavelengths[l] <= opts.radius * (1.0 + 1e-9))
+                    .collect();
+                if c.is_empty() {
+                    vec![(0..levels).find(|&l| fine_enough(l)).unwrap_or(0)]
+                } else {
+                    c
+                }
+            }
+        };
+        // The prior's level: an octave coarser (L + 1 in the octave bank, L + 2 in a
+        // half-octave one), the coarsest there is when none is.
+        let prior_of = |l: usize| {
+            (l + 1..levels)
+                .find(|&c| wavelengths[c] >= 2.0 * wavelengths[l] * (1.0 - 1e-6))
+                .unwrap_or(levels - 1)
+                .max(l)
+        };
+        let mut survey: Vec<usize> = candidates.iter().flat_map(|&l| [l, prior_of(l)]).collect();
+        survey.sort_unstable();
+        survey.dedup();
+        let meter = PhaseMeter::with_levels(gpu, fft, bank, &survey)?;
         let kernel = gpu.kernel_from(&kernel_source(opts.warped, LANCZOS_LOBES))?;
         // The reference against itself (structure and level): at zero displacement a warped
         // read is the plain one, so the plain kernel serves (the interpolation's taps would
@@ -457,7 +510,6 @@ impl<'g> PhaseField<'g> {
                 _slopes: None,
             });
         }
-        let levels = groups.iter().map(|g| g.level).max().unwrap_or(0) + 1;
         // Reference against itself: structure per point and level.
         let mut info = vec![0.0f64; levels];
         let mut amp2 = vec![vec![0.0f64; n]; levels];
@@ -479,23 +531,11 @@ impl<'g> PhaseField<'g> {
                 }
             }
         }
-        // Levels whose wavelength (4 · 2^l px at the octave's centre) fits the window's
-        // half-width, so a point's displacement is its own window's and not a strong edge's
-        // nearby (the filters reach about two to three wavelengths).
-        let usable = |l: usize| 4.0 * (1u64 << l) as f64 <= opts.radius;
-        let level = match opts.level {
-            Some(l) if l >= levels => {
-                return Err(Error::param(
-                    "level",
-                    format!("{l} is beyond the pyramid's {levels} levels (0 = finest)"),
-                ))
-            }
-            Some(l) => l,
-            None => (0..levels)
-                .filter(|&l| usable(l))
-                .max_by(|&a, &b| info[a].total_cmp(&info[b]))
-                .unwrap_or(0),
-        };
+        let level = candidates
+            .iter()
+            .copied()
+            .max_by(|&a, &b| info[a].total_cmp(&info[b]))
+            .expect("at least one candidate");
         let amplitude: Vec<f64> = (0..n)
             .map(|p| (amp2[level][p] / npx[level][p].max(1.0)).sqrt())
             .collect();
@@ -520,8 +560,27 @@ impl<'g> PhaseField<'g> {
                 ),
             ));
         }
-        // Keep the measuring levels, L and L + 1; only the active points are measured.
-        groups.retain(|g| g.level == level || g.level == level + 1);
+        let prior = prior_of(level);
+        // Keep the measuring levels, L and the prior's; only the active points are measured,
+        // and from here on the pyramid computes those two levels' bands only.
+        groups.retain(|g| g.level == level || (g.level == prior && prior != level));
+        let meter = if groups.len() < pyr.shapes().len() {
+            let keep = if prior == level {
+                vec![level]
+            } else {
+                vec![level, prior]
+            };
+            let reduced = PhaseMeter::with_levels(gpu, fft, meter.bank().clone(), &keep)?;
+            // Same groups, in the same order, at new indices.
+            for (i, g) in groups.iter_mut().enumerate() {
+                debug_assert_eq!(reduced.pyramid().shapes()[i].level, g.level);
+                g.index = i;
+            }
+            reduced
+        } else {
+            meter
+        };
+        let pyr = meter.pyramid();
         let na = active.len();
         for g in &mut groups {
             g.fp.npts = na as u32;
@@ -566,6 +625,8 @@ impl<'g> PhaseField<'g> {
             points,
             active,
             level,
+            prior,
+            wavelength: wavelengths[level],
             width: w,
             height: h,
             prev: vec![[0.0; 2]; na],
@@ -588,6 +649,12 @@ impl<'g> PhaseField<'g> {
     /// The measurement level (0 = finest).
     pub fn level(&self) -> usize {
         self.level
+    }
+
+    /// Wavelength of the measurement level's bands at their radial peak, frame px (`4 · 2^L`
+    /// for the octave bank): the band's filters reach about three of them.
+    pub fn wavelength(&self) -> f64 {
+        self.wavelength
     }
 
     /// Forget the previous frames' estimates (the next frame starts from zero, as the first
@@ -676,7 +743,7 @@ impl<'g> PhaseField<'g> {
         let coarse: Vec<&FieldGroup> = self
             .groups
             .iter()
-            .filter(|g| g.level == self.level + 1)
+            .filter(|g| g.level == self.prior && self.prior != self.level)
             .collect();
         let fine: Vec<&FieldGroup> = self
             .groups
@@ -701,6 +768,21 @@ impl<'g> PhaseField<'g> {
         self.frames += 1;
         Ok((est, info))
     }
+}
+
+/// Per level of `bank` (0 = finest), the wavelength of its bands at the radial profile's peak,
+/// frame px (`1 / centre_frequency`; `4 · 2^L` for the octave bank). The level rule (module
+/// docs) compares it with the window's half-width.
+pub fn level_wavelengths(bank: &FilterBank) -> Vec<f64> {
+    (0..bank.levels)
+        .map(|l| {
+            bank.bands
+                .iter()
+                .find(|b| b.level == l)
+                .map(|b| 1.0 / b.centre_frequency)
+                .unwrap_or(f64::INFINITY)
+        })
+        .collect()
 }
 
 /// Window extent in band px (columns, rows) of a group, as the kernel clamps it (interior).

@@ -475,6 +475,11 @@ impl<'g> LagrangianMagnifier<'g> {
         self.field.level()
     }
 
+    /// Wavelength of the field's measurement level at its radial peak, frame px.
+    pub fn wavelength(&self) -> f64 {
+        self.field.wavelength()
+    }
+
     /// Butterworth: start the stream at frame `t` (a shard's warm-up start, or where a resumed
     /// run picks up) instead of frame 0. The field's temporal prior starts afresh there.
     pub fn start_at(&mut self, t: usize) {

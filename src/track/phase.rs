@@ -125,6 +125,37 @@ impl PhaseMeter {
         Ok(PhaseMeter { pyr, bank, kernel })
     }
 
+    /// A meter that builds only the bands of `levels` (the others are never computed), with
+    /// the bank `bank` (as [`PhaseMeter::bank`] of a full meter gives it).
+    pub fn with_levels(
+        gpu: &Gpu,
+        fft: &FftEngine,
+        bank: FilterBank,
+        levels: &[usize],
+    ) -> Result<PhaseMeter> {
+        let shapes: Vec<LevelShape> = crate::pyramid::gpu::level_shapes(&bank)
+            .into_iter()
+            .filter(|s| levels.contains(&s.level))
+            .collect();
+        if shapes.is_empty() {
+            return Err(Error::param(
+                "level",
+                format!("{levels:?}: no such level in the bank"),
+            ));
+        }
+        let pyr = GpuPyramid::with_groups(
+            gpu,
+            fft,
+            &bank,
+            false,
+            None,
+            shapes,
+            crate::pyramid::gpu::FilterSource::Stored,
+        )?;
+        let kernel = gpu.kernel_from(&kernel_source())?;
+        Ok(PhaseMeter { pyr, bank, kernel })
+    }
+
     /// The filters the pyramid applies.
     pub fn bank(&self) -> &FilterBank {
         &self.bank

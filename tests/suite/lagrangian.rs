@@ -206,7 +206,7 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
             // Flat background: every node with structure sees the square's edges. Textured
             // background: a node sees one motion when its window and the band's reach (one
             // wavelength, 4·2^L px) lie on one side of the boundary.
-            let reach = radius + 4.0 * (1u64 << lag.level()) as f64;
+            let reach = radius + lag.wavelength();
             let truth = if !sp.background_texture || inside > reach {
                 Some(d)
             } else if inside < -reach {
@@ -217,7 +217,7 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
             if let (true, Some(truth)) = (conf[k][0] >= median, truth) {
                 e2 += (u[k][0] - truth).powi(2);
                 n2 += 1.0;
-                let far = radius + 12.0 * (1u64 << lag.level()) as f64;
+                let far = radius + 3.0 * lag.wavelength();
                 if !sp.background_texture || inside.abs() > far {
                     x2 += (u[k][0] - truth).powi(2);
                     nx += 1.0;

@@ -529,3 +529,74 @@ fn field_carriers_follow_the_pyramids_phase() {
     }
     assert!(checked >= 4, "only {checked} bands responded");
 }
+
+/// The field's level rule reads each level's wavelength from the bank: the octave bank's are
+/// `4 · 2^L` px (the rule's old constant) to 1 %, and every bank's grow from level to level.
+#[test]
+fn level_wavelengths_are_the_banks() {
+    use phasemag::pyramid::{FilterBank, Pyramid, PyramidSpec};
+    let bank = FilterBank::new(500, 1000, &PyramidSpec::new(Pyramid::Octave)).unwrap();
+    let wl = phasemag::field::level_wavelengths(&bank);
+    assert_eq!(wl.len(), bank.levels);
+    for (l, &v) in wl.iter().enumerate() {
+        let want = 4.0 * (1u64 << l) as f64;
+        assert!(
+            (v / want - 1.0).abs() < 0.01,
+            "level {l}: {v} px against {want}"
+        );
+    }
+    for kind in [Pyramid::HalfOctave, Pyramid::SmoothHalfOctave] {
+        let bank = FilterBank::new(150, 300, &PyramidSpec::new(kind)).unwrap();
+        let wl = phasemag::field::level_wavelengths(&bank);
+        assert!(wl.windows(2).all(|p| p[1] > p[0]), "{kind:?}: {wl:?}");
+    }
+}
+
+/// A meter that builds only some levels (`PhaseMeter::with_levels`, what the field measures
+/// with once it has chosen its level) gives those levels' coefficients exactly as the full
+/// meter does, and refuses a level the bank does not have.
+#[test]
+fn a_meter_of_some_levels_equals_the_full_one_there() {
+    use phasemag::frame::Frame;
+    use phasemag::pyramid::{Pyramid, PyramidSpec};
+    use phasemag::track::phase::PhaseMeter;
+    let Some(g) = crate::common::gpu() else {
+        return;
+    };
+    let fft = FftEngine::new(g);
+    let (h, w) = (96usize, 128usize);
+    let spec = PyramidSpec::new(Pyramid::Octave);
+    let full = PhaseMeter::new(g, &fft, h, w, &spec).unwrap();
+    let keep = [1usize, 2];
+    let some = PhaseMeter::with_levels(g, &fft, full.bank().clone(), &keep).unwrap();
+    let mut rng = crate::common::Rng::new(17);
+    let frame = Frame::grey(w, h, (0..h * w).map(|_| rng.next() as f32).collect());
+    full.build(g, &frame);
+    some.build(g, &frame);
+    let shapes = some.pyramid().shapes();
+    assert!(shapes.iter().all(|s| keep.contains(&s.level)));
+    assert_eq!(
+        shapes.len(),
+        full.pyramid()
+            .shapes()
+            .iter()
+            .filter(|s| keep.contains(&s.level))
+            .count()
+    );
+    for (i, s) in shapes.iter().enumerate() {
+        let j = full
+            .pyramid()
+            .shapes()
+            .iter()
+            .position(|f| f.level == s.level && f.bands == s.bands)
+            .expect("the same group in the full meter");
+        let a: Vec<[f32; 2]> = g
+            .read(some.pyramid().coefficients(i), 0, s.coefficients())
+            .unwrap();
+        let b: Vec<[f32; 2]> = g
+            .read(full.pyramid().coefficients(j), 0, s.coefficients())
+            .unwrap();
+        assert_eq!(a, b, "level {}", s.level);
+    }
+    assert!(PhaseMeter::with_levels(g, &fft, full.bank().clone(), &[99]).is_err());
+}
