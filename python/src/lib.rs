@@ -458,7 +458,10 @@ fn denoise_of(
     })
 }
 
-/// Magnify a clip; float32 frames in [0, 1], same shape as the input.
+/// Magnify a clip; float32 frames in [0, 1], same shape as the input. With
+/// `magnification="lagrangian"` the Eulerian method's arguments (`pyramid`, `orientations`,
+/// `depth`, `sigma`, `attenuate`, `keep_highpass`, `crops`) stay at their defaults; given, they
+/// raise `ValueError` naming them, as the CLI refuses its flags.
 #[pyfunction]
 #[pyo3(signature = (frames, alpha, band, fps=None, pyramid="half-octave", orientations=None, depth="auto", temporal="ideal", order=2, sigma=0.0, attenuate=false, reference_frame=0, keep_highpass=false, denoise=None, window=(15, 15), noise=None, lambda_=0.2, tol=1e-4, max_iter=300, magnification="eulerian", field_step=8, field_radius=16.0, crops=None))]
 #[allow(clippy::too_many_arguments)]
@@ -491,11 +494,30 @@ fn magnify<'py>(
     let den = denoise_of(denoise, window, noise, lambda_, tol, max_iter)?;
     let crops: Option<phasemag::pyramid::Crops> = crops.map(parse).transpose()?;
     let method = magnification_of(magnification, field_step, field_radius)?;
-    if crops.is_some() && matches!(method, phasemag::magnify::Magnification::Lagrangian(_)) {
-        return Err(PyValueError::new_err(
-            "invalid crops: band crops are the Eulerian method's; the Lagrangian field has its \
-             own pyramid (drop crops=)",
-        ));
+    if matches!(method, phasemag::magnify::Magnification::Lagrangian(_)) {
+        // As the CLI: the Eulerian method's arguments, given away from their defaults, would
+        // be ignored; say so instead.
+        let eulerian: Vec<&str> = [
+            (pyramid != "half-octave", "pyramid="),
+            (orientations.is_some(), "orientations="),
+            (depth != "auto", "depth="),
+            (sigma != 0.0, "sigma="),
+            (attenuate, "attenuate="),
+            (keep_highpass, "keep_highpass="),
+            (crops.is_some(), "crops="),
+        ]
+        .into_iter()
+        .filter_map(|(given, name)| given.then_some(name))
+        .collect();
+        if !eulerian.is_empty() {
+            return Err(PyValueError::new_err(format!(
+                "invalid magnification: {} {} the Eulerian method's and not used by \
+                 magnification=\"lagrangian\" (its field has its own octave pyramid): drop {}",
+                eulerian.join(", "),
+                if eulerian.len() == 1 { "is" } else { "are" },
+                if eulerian.len() == 1 { "it" } else { "them" }
+            )));
+        }
     }
     let (data, shape) = with_input(frames, |input| {
         let (t_len, h, w, c) = input.dims();

@@ -100,6 +100,12 @@ def test_crops_equal_the_cli(clip, tmp_path):
         phasemag.magnify(frames, crops="tight", **args)
     with pytest.raises(ValueError, match="Eulerian method's"):
         phasemag.magnify(frames, crops="symmetric", magnification="lagrangian", **args)
+    # The other Eulerian arguments too, named in one line (the CLI does the same).
+    lag = dict(alpha=8, band=(4, 6), fps=25, magnification="lagrangian")
+    with pytest.raises(ValueError, match=r"^invalid magnification: sigma=, attenuate= are"):
+        phasemag.magnify(frames, sigma=2.0, attenuate=True, **lag)
+    with pytest.raises(ValueError, match=r"^invalid magnification: pyramid= is"):
+        phasemag.magnify(frames, pyramid="octave", **lag)
 
 
 def test_lagrangian_magnify_equals_the_cli(clip, tmp_path):
