@@ -235,11 +235,13 @@ def test_sigint_during_magnify_raises_keyboard_interrupt(tmp_path):
         # interrupts: a short run first, so a cold shader cache is warm before the long one.
         "phasemag.magnify(f[:20], alpha=5, band=(4, 6), fps=25, temporal='butterworth')\n"
         "print('started', flush=True)\n"
+        # Over and over, so that a fast adapter cannot finish before the signal comes (one
+        # run takes longer than the sleep below on the software driver).
         "try:\n"
-        "    phasemag.magnify(f, alpha=5, band=(4, 6), fps=25, temporal='butterworth')\n"
+        "    while True:\n"
+        "        phasemag.magnify(f, alpha=5, band=(4, 6), fps=25, temporal='butterworth')\n"
         "except KeyboardInterrupt:\n"
         "    print('interrupted', flush=True); sys.exit(3)\n"
-        "print('finished', flush=True)\n"
     )
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     assert p.stdout.readline().strip() == "started"
