@@ -227,6 +227,31 @@ def test_memmap_streams_through_the_magnifier(tmp_path):
     assert at[n - 1] <= 1.15 * at[500], at
 
 
+# A child started with SIGINT ignored (a job put in the background by a non-interactive
+# shell, `nohup … &`) gets no KeyboardInterrupt from Python at all: the children below install
+# Python's default handler first, so these tests look at phasemag's handling, not at how the
+# test run was started.
+RESTORE_SIGINT = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+
+
+def run_until_sigint(code, timeout):
+    """Start `code`, wait for its 'started' line, sleep 4 s, send SIGINT; (returncode, stdout,
+    seconds from the signal to the exit). The child is killed if it outlives `timeout`."""
+    p = subprocess.Popen([sys.executable, "-c", RESTORE_SIGINT + code], stdout=subprocess.PIPE,
+                         text=True)
+    try:
+        assert p.stdout.readline().strip() == "started"
+        time.sleep(4.0)  # past the set-up (pipeline creation is not interruptible)
+        sent = time.monotonic()
+        p.send_signal(signal.SIGINT)
+        out, _ = p.communicate(timeout=timeout)
+        return p.returncode, out, time.monotonic() - sent
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+
+
 def test_sigint_during_magnify_raises_keyboard_interrupt(tmp_path):
     code = (
         "import numpy as np, phasemag, sys\n"
@@ -243,14 +268,8 @@ def test_sigint_during_magnify_raises_keyboard_interrupt(tmp_path):
         "except KeyboardInterrupt:\n"
         "    print('interrupted', flush=True); sys.exit(3)\n"
     )
-    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
-    assert p.stdout.readline().strip() == "started"
-    time.sleep(4.0)  # past the set-up (pipeline creation is not interruptible)
-    sent = time.monotonic()
-    p.send_signal(signal.SIGINT)
-    out, _ = p.communicate(timeout=30)
-    waited = time.monotonic() - sent
-    assert p.returncode == 3 and "interrupted" in out, (p.returncode, out)
+    rc, out, waited = run_until_sigint(code, timeout=30)
+    assert rc == 3 and "interrupted" in out, (rc, out)
     assert waited <= 2.0, waited
 
 
@@ -264,14 +283,8 @@ def test_sigint_during_sweep_raises_keyboard_interrupt(tmp_path):
         "    print('interrupted', flush=True); sys.exit(3)\n"
         "print('finished', flush=True)\n"
     )
-    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
-    assert p.stdout.readline().strip() == "started"
-    time.sleep(4.0)
-    sent = time.monotonic()
-    p.send_signal(signal.SIGINT)
-    out, _ = p.communicate(timeout=120)
-    waited = time.monotonic() - sent
-    assert p.returncode == 3 and "interrupted" in out, (p.returncode, out)
+    rc, out, waited = run_until_sigint(code, timeout=120)
+    assert rc == 3 and "interrupted" in out, (rc, out)
     # The study checks between frames; a signal during its set-up (the magnifier's kernels
     # compile for seconds on the software driver) waits for the set-up to end.
     print(f"sweep interrupted {waited:.2f} s after SIGINT")
