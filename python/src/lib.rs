@@ -494,31 +494,23 @@ fn magnify<'py>(
     let den = denoise_of(denoise, window, noise, lambda_, tol, max_iter)?;
     let crops: Option<phasemag::pyramid::Crops> = crops.map(parse).transpose()?;
     let method = magnification_of(magnification, field_step, field_radius)?;
-    if matches!(method, phasemag::magnify::Magnification::Lagrangian(_)) {
-        // As the CLI: the Eulerian method's arguments, given away from their defaults, would
-        // be ignored; say so instead.
-        let eulerian: Vec<&str> = [
-            (pyramid != "half-octave", "pyramid="),
-            (orientations.is_some(), "orientations="),
-            (depth != "auto", "depth="),
-            (sigma != 0.0, "sigma="),
-            (attenuate, "attenuate="),
-            (keep_highpass, "keep_highpass="),
-            (crops.is_some(), "crops="),
-        ]
-        .into_iter()
-        .filter_map(|(given, name)| given.then_some(name))
-        .collect();
-        if !eulerian.is_empty() {
-            return Err(PyValueError::new_err(format!(
-                "invalid magnification: {} {} the Eulerian method's and not used by \
-                 magnification=\"lagrangian\" (its field has its own octave pyramid): drop {}",
-                eulerian.join(", "),
-                if eulerian.len() == 1 { "is" } else { "are" },
-                if eulerian.len() == 1 { "it" } else { "them" }
-            )));
-        }
-    }
+    // As the CLI: the Eulerian method's arguments, given away from their defaults, would be
+    // ignored by Lagrangian magnification; say so instead.
+    let given: Vec<&str> = [
+        (pyramid != "half-octave", "pyramid="),
+        (orientations.is_some(), "orientations="),
+        (depth != "auto", "depth="),
+        (sigma != 0.0, "sigma="),
+        (attenuate, "attenuate="),
+        (keep_highpass, "keep_highpass="),
+        (crops.is_some(), "crops="),
+    ]
+    .into_iter()
+    .filter_map(|(g, name)| g.then_some(name))
+    .collect();
+    method
+        .refuse_eulerian_options(&given, "magnification=\"lagrangian\"")
+        .map_err(py_err)?;
     let (data, shape) = with_input(frames, |input| {
         let (t_len, h, w, c) = input.dims();
         let fps = fps.or(input.fps()).ok_or_else(|| {

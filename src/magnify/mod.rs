@@ -73,6 +73,27 @@ impl Magnification {
             Magnification::Lagrangian(_) => "lagrangian",
         }
     }
+
+    /// Lagrangian magnification does not use the Eulerian method's options (its field has its
+    /// own octave pyramid): an error naming those `given` (as the caller's user spells them,
+    /// `--sigma` or `sigma=`) when there are any, `how` being how that user chose Lagrangian
+    /// (`--magnification lagrangian`). `Ok` for Eulerian magnification or when none is given.
+    pub fn refuse_eulerian_options(&self, given: &[&str], how: &str) -> Result<()> {
+        if matches!(self, Magnification::Eulerian) || given.is_empty() {
+            return Ok(());
+        }
+        let one = given.len() == 1;
+        Err(Error::param(
+            "magnification",
+            format!(
+                "{} {} the Eulerian method's and not used by {how} (its field has its own \
+                 octave pyramid): drop {}",
+                given.join(", "),
+                if one { "is" } else { "are" },
+                if one { "it" } else { "them" }
+            ),
+        ))
+    }
 }
 
 /// Everything that defines a magnification.

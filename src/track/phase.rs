@@ -120,9 +120,8 @@ impl PhaseMeter {
         pyramid: &PyramidSpec,
     ) -> Result<PhaseMeter> {
         let bank = FilterBank::new(height, width, pyramid)?;
-        let pyr = GpuPyramid::new(gpu, fft, &bank, false, None)?;
-        let kernel = gpu.kernel_from(&kernel_source())?;
-        Ok(PhaseMeter { pyr, bank, kernel })
+        let all: Vec<usize> = (0..bank.levels).collect();
+        Self::with_levels(gpu, fft, bank, &all)
     }
 
     /// A meter that builds only the bands of `levels` (the others are never computed), with

@@ -804,21 +804,8 @@ impl MagnifyArgs {
         p.state_precision = self.state_precision;
         p.state_budget_bytes = self.max_state_mib.saturating_mul(1 << 20);
         p.magnification = self.field.magnification(&self.magnification)?;
-        if let phasemag::magnify::Magnification::Lagrangian(_) = p.magnification {
-            let eulerian = self.eulerian_only();
-            if !eulerian.is_empty() {
-                return Err(phasemag::Error::param(
-                    "magnification",
-                    format!(
-                        "{} {} the Eulerian method's and not used by --magnification \
-                         lagrangian (its field has its own octave pyramid): drop {}",
-                        eulerian.join(", "),
-                        if eulerian.len() == 1 { "is" } else { "are" },
-                        if eulerian.len() == 1 { "it" } else { "them" }
-                    ),
-                ));
-            }
-        }
+        p.magnification
+            .refuse_eulerian_options(&self.eulerian_only(), "--magnification lagrangian")?;
         Ok(p)
     }
 
