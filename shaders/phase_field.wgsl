@@ -3,9 +3,10 @@
 // the mean phase gradient of the reference and current bands, weight w = |c_r| |c|, residual
 // phase r = wrap(arg(c conj(c_r)) + g . d)), summed over a small window around each point
 // instead of one ROI, each point at its own current estimate d. One invocation per
-// (point, band image), point-major: out[6 (p * count + b) ..] =
-// (sum w gx^2, sum w gx gy, sum w gy^2, sum w gx r, sum w gy r, sum w); the last is the
-// point's structure (local amplitude^2), which masks points without any.
+// (point, band image), point-major: out[7 (p * count + b) ..] =
+// (sum w gx^2, sum w gx gy, sum w gy^2, sum w gx r, sum w gy r, sum w, sum w r^2); the sixth is
+// the point's structure (local amplitude^2), which masks points without any; the seventh gives
+// the fit's residual (field::residual), which says whether the window holds one motion.
 // WARPED (Lagrangian): the current band is read at the window pixel moved by the point's
 // estimate, q = x + d (band px, fractional), and the residual is
 // r = wrap(arg(c~(q) conj(c_r(x)))), so the first-order phase model enters only the normal
@@ -24,7 +25,7 @@
 
 // Bindings (declared by field): coef (current band group), refc (the reference's), slopes
 // and ref_slopes (their phase slopes, phase_grad.wgsl), pts (x, y, dx, dy per point, frame
-// px), carriers (one per band image of the group), sums (six per point and band image), fp.
+// px), carriers (one per band image of the group), sums (seven per point and band image), fp.
 
 const PI: f32 = 3.14159265358979;
 
@@ -75,7 +76,7 @@ fn taps(f: f32, k: f32) -> array<vec2<f32>, TAPS> {
 // One window pixel's terms: reference pixel r_at, the current image's value c (read or
 // interpolated) and the pixel c_at its slopes are read at, residual
 // r = wrap(arg(c conj(c_r)) + g . d) (d = 0 when c was read at the estimate).
-fn add_pixel(acc: ptr<function, array<f32, 6>>, r_at: u32, c_at: u32, c: vec2<f32>, d: vec2<f32>) {
+fn add_pixel(acc: ptr<function, array<f32, 7>>, r_at: u32, c_at: u32, c: vec2<f32>, d: vec2<f32>) {
     let cr = refc[r_at];
     // The two images' phase slopes (phase_grad.wgsl), averaged.
     let g = ref_slopes[r_at] + slopes[c_at];
@@ -89,6 +90,7 @@ fn add_pixel(acc: ptr<function, array<f32, 6>>, r_at: u32, c_at: u32, c: vec2<f3
     (*acc)[3] += w * gx * r;
     (*acc)[4] += w * gy * r;
     (*acc)[5] += w;
+    (*acc)[6] += w * r * r;
 }
 
 // One invocation per (point, band image): windows are small (a few band pixels on a side), so
@@ -122,7 +124,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         kx = taps(f.x, k.x);
         ky = taps(f.y, k.y);
     }
-    var acc = array<f32, 6>(0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    var acc = array<f32, 7>(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     if (!WARPED) {
         for (var i = i0; i < i1; i++) {
             for (var j = j0; j < j1; j++) {
@@ -158,7 +160,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
             }
         }
     }
-    for (var q = 0u; q < 6u; q++) {
-        sums[item * 6u + q] = acc[q];
+    for (var q = 0u; q < 7u; q++) {
+        sums[item * 7u + q] = acc[q];
     }
 }

@@ -28,6 +28,10 @@
 //!   computes the two measuring levels' bands only ([`PhaseMeter::with_levels`]): on the
 //!   Table 1 clip (1000×500, octave bank, `L` = 2) the finest two levels, most of the
 //!   pyramid's work, are never computed.
+//! * **Residual.** Each solve also sums `w r²`, so every point's fit leaves its weighted mean
+//!   squared phase residual ([`residual`], [`PhaseField::residual`]): the phase noise and
+//!   interpolation error under one motion, more where the window holds two (an object's edge
+//!   and the background beside it, the residual growing with their difference).
 //! * **Frame.** Displacements are in the reference frame's pixels, x right and y down, as every
 //!   tracker reports them.
 
@@ -68,7 +72,7 @@ pub struct FieldParams {
 }
 
 const WG: u32 = 64;
-const SUMS: usize = 6;
+const SUMS: usize = 7;
 /// Points whose RMS local amplitude is below this (fraction of full scale) are masked.
 pub const AMPLITUDE_FLOOR: f64 = 2e-3;
 /// ... or below this fraction of the largest point's.
@@ -311,6 +315,27 @@ pub fn confidence(m: [f64; 3]) -> [f64; 2] {
     [(a - b * b / c).max(0.0), (c - b * b / a).max(0.0)]
 }
 
+/// The weighted mean squared phase residual (rad²) left at the solution of one point's normal
+/// equations, from its sums `[Σw gx², Σw gx gy, Σw gy², Σw gx r, Σw gy r, Σw, Σw r²]` at the
+/// estimate: `(Σ w r² − bᵀ M⁻¹ b) / Σ w` (`M` with the solver's ridge, `b = (Σw gx r, Σw gy r)`;
+/// to first order in the update, the residual at the updated estimate). Under one motion in
+/// the window it is the phase noise; where the window holds two motions (an object's edge
+/// and the background beside it, each a part of its weight) it grows with their difference.
+pub fn residual(m: [f64; 7]) -> f64 {
+    if m[5].is_nan() || m[5] <= 0.0 {
+        return 0.0;
+    }
+    let ridge = 1e-6 * (m[0] + m[2]);
+    let (a, b, c) = (m[0] + ridge, m[1], m[2] + ridge);
+    let det = a * c - b * b;
+    let explained = if det.is_finite() && det > 0.0 {
+        (c * m[3] * m[3] - 2.0 * b * m[3] * m[4] + a * m[4] * m[4]) / det
+    } else {
+        0.0
+    };
+    ((m[6] - explained) / m[5]).max(0.0)
+}
+
 /// One frame's measurement: displacements `(dx, dy)` (frame px) and information matrices
 /// `[Σ w gx², Σ w gx gy, Σ w gy²]` of the measured points.
 pub type Measurement = (Vec<[f64; 2]>, Vec<[f64; 3]>);
@@ -336,6 +361,8 @@ pub struct PhaseField<'g> {
     height: usize,
     prev: Vec<[f64; 2]>,
     prev2: Vec<[f64; 2]>,
+    /// Per measured point, the last solve's residual ([`residual`]).
+    residual: Vec<f64>,
     frames: usize,
 }
 
@@ -631,6 +658,7 @@ impl<'g> PhaseField<'g> {
             height: h,
             prev: vec![[0.0; 2]; na],
             prev2: vec![[0.0; 2]; na],
+            residual: vec![0.0; na],
             frames: 0,
         })
     }
@@ -657,6 +685,12 @@ impl<'g> PhaseField<'g> {
         self.wavelength
     }
 
+    /// Per measured point (the order of [`Self::active`]), the last measured frame's fit
+    /// residual: the weighted mean squared phase residual at the solution, rad² ([`residual`]).
+    pub fn residual(&self) -> &[f64] {
+        &self.residual
+    }
+
     /// Forget the previous frames' estimates (the next frame starts from zero, as the first
     /// does).
     pub fn reset_history(&mut self) {
@@ -667,7 +701,12 @@ impl<'g> PhaseField<'g> {
 
     /// One solve's sums over `groups` at the estimates `est`; `last` reads with the final
     /// kernel, otherwise with the predictor where there is one.
-    fn sums(&self, groups: &[&FieldGroup], est: &[[f64; 2]], last: bool) -> Result<Vec<[f64; 5]>> {
+    fn sums(
+        &self,
+        groups: &[&FieldGroup],
+        est: &[[f64; 2]],
+        last: bool,
+    ) -> Result<Vec<[f64; SUMS]>> {
         let host: Vec<[f32; 4]> = self
             .active
             .iter()
@@ -687,7 +726,7 @@ impl<'g> PhaseField<'g> {
         }
         self.gpu.submit(&b);
         let na = self.active.len();
-        let mut out = vec![[0.0f64; 5]; na];
+        let mut out = vec![[0.0f64; SUMS]; na];
         for g in groups {
             let s: Vec<f32> = self.gpu.read(&g.sums, 0, na * g.count * SUMS)?;
             for (p, o) in out.iter_mut().enumerate() {
@@ -757,9 +796,16 @@ impl<'g> PhaseField<'g> {
                 continue;
             }
             let m = self.sums(stage, &est, k == 2)?;
-            for ((e, m), i) in est.iter_mut().zip(m).zip(info.iter_mut()) {
+            for (((e, m), i), r) in est
+                .iter_mut()
+                .zip(m)
+                .zip(info.iter_mut())
+                .zip(self.residual.iter_mut())
+            {
                 *i = [m[0], m[1], m[2]];
-                if let Some(d) = crate::track::phase::solve(m, (e[0], e[1])) {
+                *r = residual(m);
+                let m5 = [m[0], m[1], m[2], m[3], m[4]];
+                if let Some(d) = crate::track::phase::solve(m5, (e[0], e[1])) {
                     *e = [d.0, d.1];
                 }
             }

@@ -18,7 +18,14 @@
 //!    short within 40 px of its edges). Each component's confidence is its information from the
 //!    phase (the Schur complement of the normal equations, [`crate::field::confidence`]): local
 //!    amplitude squared times the squared local spatial frequency, the inverse variance of that
-//!    component.
+//!    component under one motion ([`LagrangianMagnifier::information`]). Whether the window
+//!    holds one motion the reference cannot say: a static texture within the band's reach of a
+//!    strong moving edge carries part of the edge's phase and follows part of its motion (on
+//!    the textured Table 1 square, 0.25 px RMS 32-40 px outside its edge). The fit's residual
+//!    says it, frame by frame: converted to displacement, the window's motion spread
+//!    ([`LagrangianMagnifier::spread`]) is 0.003-0.02 px under one motion and 0.05-0.8 px
+//!    beside the boundary, and the reported confidence is the information discounted by it
+//!    ([`LagrangianMagnifier::confidence`], halved at [`SPREAD_SCALE_PX`]).
 //! 2. **Fill.** Nodes without structure are filled by confidence-weighted multi-scale
 //!    normalised convolution ([`fill`]): push-pull rather than one Gaussian kernel because flat
 //!    interiors can be far wider than any kernel that would not blur the measured field. The
@@ -56,6 +63,13 @@ use crate::shaders::{self, Const};
 use crate::temporal::{Butterworth, ButterworthState};
 
 pub use fill::Fill;
+
+/// The motion spread (px, [`LagrangianMagnifier::spread`]) at which a node's confidence is
+/// halved ([`LagrangianMagnifier::confidence`]): the field's accuracy target. Windows that hold
+/// one motion fit within it on the Table 1 synthetics (0.003 px static, 0.01-0.02 px moving
+/// 1.7-5.8 px, where the warped read's interpolation adds to the residual); windows beside a
+/// motion boundary spread 0.05-0.8 px.
+pub const SPREAD_SCALE_PX: f64 = 0.02;
 
 /// How the displacement field is sampled.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -397,6 +411,9 @@ pub struct LagrangianMagnifier<'g> {
     warp: Warp,
     last: Option<NodeField>,
     next_measure: usize,
+    /// Per node: the sum of the field's fit residual over the frames measured, rad².
+    residual_sum: Vec<f64>,
+    measured: usize,
 }
 
 impl<'g> LagrangianMagnifier<'g> {
@@ -457,6 +474,8 @@ impl<'g> LagrangianMagnifier<'g> {
             warp,
             last: None,
             next_measure: 0,
+            residual_sum: vec![0.0; n],
+            measured: 0,
         })
     }
 
@@ -465,9 +484,54 @@ impl<'g> LagrangianMagnifier<'g> {
         &self.plan
     }
 
-    /// Per node: confidence (x, y) from the reference frame (0 where masked).
-    pub fn confidence(&self) -> &[[f64; 2]] {
+    /// Per node: the reference frame's information (x, y; [`crate::field::confidence`], 0
+    /// where masked), the confidence before any frame is measured.
+    pub fn information(&self) -> &[[f64; 2]] {
         &self.conf
+    }
+
+    /// Per node: confidence (x, y), the reference's information discounted by how well the
+    /// node's window fits one motion over the frames measured so far:
+    /// `information / (1 + (s / s₀)²)`, `s` the node's motion spread ([`Self::spread`]) and
+    /// `s₀` = [`SPREAD_SCALE_PX`]. A window that holds one motion fits it to within the
+    /// interpolation and the noise (on the Table 1 synthetics 0.003-0.02 px) and keeps most of
+    /// its information; one that holds two (an object's strong edge and the static texture
+    /// beside it, each a part of the weight) shows their difference in its spread (0.05-0.8 px
+    /// within three wavelengths outside the textured square) and its confidence falls
+    /// accordingly. 0 where masked; before any frame is measured, the information itself. The
+    /// fill keeps the reference's information ([`Self::information`]): it is fixed before the
+    /// first frame, and it commutes with the temporal filter.
+    pub fn confidence(&self) -> Vec<[f64; 2]> {
+        self.conf
+            .iter()
+            .zip(self.spread())
+            .map(|(c, s)| {
+                let k = if s.is_finite() {
+                    1.0 / (1.0 + (s / SPREAD_SCALE_PX).powi(2))
+                } else {
+                    0.0
+                };
+                c.map(|v| v * k)
+            })
+            .collect()
+    }
+
+    /// Per node: the motion spread of its window, px: the RMS over the frames measured of the
+    /// fit's residual phase converted to displacement at the measurement level's wavelength
+    /// `λ`, `λ √χ / 2π` (`χ` = [`Self::residual`]). Under one motion it is the fit's noise and
+    /// interpolation error; where a fraction `f` of the window's weight moves by `Δ` against
+    /// the rest it is about `√(f (1 − f)) |Δ|` (RMS over the frames). 0 where masked.
+    pub fn spread(&self) -> Vec<f64> {
+        let l = self.field.wavelength() / (2.0 * std::f64::consts::PI);
+        self.residual().into_iter().map(|r| l * r.sqrt()).collect()
+    }
+
+    /// Per node: the field's fit residual, the weighted mean squared phase residual at the
+    /// solution averaged over the frames measured so far, rad² (0 where masked or before the
+    /// first frame; [`crate::field::residual`]).
+    pub fn residual(&self) -> Vec<f64> {
+        let n = self.measured.max(1) as f64;
+        self.residual_sum.iter().map(|r| r / n).collect()
     }
 
     /// The field's measurement level (0 = finest).
@@ -505,9 +569,11 @@ impl<'g> LagrangianMagnifier<'g> {
         let d = self.field.measure(&grey(frame))?;
         self.next_measure += 1;
         let mut u = vec![[0.0; 2]; self.plan.grid.len()];
-        for (&p, d) in self.field.active().iter().zip(d) {
+        for ((&p, d), r) in self.field.active().iter().zip(d).zip(self.field.residual()) {
             u[p] = d;
+            self.residual_sum[p] += r;
         }
+        self.measured += 1;
         Ok(u)
     }
 

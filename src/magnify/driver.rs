@@ -635,7 +635,7 @@ fn magnify_lagrangian(
         lag.plan().grid.rows,
         lag.plan().grid.step,
         lag.level(),
-        lag.confidence().iter().filter(|c| **c != [0.0; 2]).count(),
+        lag.information().iter().filter(|c| **c != [0.0; 2]).count(),
         lag.plan().history_bytes as f64 / 1048576.0
     ));
     let setup_s = start.elapsed().as_secs_f64();
@@ -689,6 +689,24 @@ fn magnify_lagrangian(
         }
         encode_s += t2.elapsed().as_secs_f64();
         pb.inc();
+    }
+    // Where the field is least to be trusted: windows whose pixels disagree about the motion.
+    let mut sorted: Vec<f64> = lag
+        .spread()
+        .into_iter()
+        .zip(lag.information())
+        .filter(|(_, c)| **c != [0.0; 2])
+        .map(|(s, _)| s)
+        .collect();
+    if !sorted.is_empty() {
+        sorted.sort_by(|a, b| a.total_cmp(b));
+        let limit = 5.0 * crate::lagrangian::SPREAD_SCALE_PX;
+        observer.message(&format!(
+            "Lagrangian field: median motion spread {:.3} px; {} of {} measured nodes spread over {limit:.2} px (windows holding more than one motion: motion boundaries, occlusions, noise), their confidence discounted",
+            sorted[sorted.len() / 2],
+            sorted.iter().filter(|s| **s > limit).count(),
+            sorted.len()
+        ));
     }
     Ok(MagnifyTimes {
         setup_s,

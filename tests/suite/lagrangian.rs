@@ -127,8 +127,19 @@ fn clip(p2p: f64, texture: bool) -> SynthParams {
 struct Measured {
     /// Per α: (KLT p2p, weighted-centroid p2p), px along x.
     p2p: Vec<(f64, f64)>,
-    /// RMS field error at the top-half-confidence nodes whose window sees one motion, px.
+    /// RMS field error at the top-half-confidence nodes whose window sees one motion, px
+    /// (confidence over the whole clip, [`LagrangianMagnifier::confidence`]).
     field_rms: f64,
+    /// The share of those judged nodes inside the square that are in the top half.
+    square_share: f64,
+    /// The same RMS and share with the nodes ranked by the reference's information alone
+    /// ([`LagrangianMagnifier::information`], the confidence before the fit residual).
+    information_rms: f64,
+    information_share: f64,
+    /// Median motion spread ([`LagrangianMagnifier::spread`]), px: deep inside the square
+    /// (over 32 px from its edge) and in the background within 48 px outside it.
+    spread_inside: f64,
+    spread_boundary: f64,
     /// The same beyond the band's spatial reach of the motion boundary (the window and three
     /// wavelengths, `radius + 3 · 4 · 2^L` px), px; equal to `field_rms` on a flat background.
     far_rms: f64,
@@ -172,15 +183,16 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
         ..Default::default()
     };
     let grid = lag.plan().grid;
-    let conf = lag.confidence().to_vec();
-    let mut cx_sorted: Vec<f64> = conf.iter().map(|c| c[0]).filter(|c| *c > 0.0).collect();
-    cx_sorted.sort_by(|a, b| a.total_cmp(b));
-    let median = cx_sorted[cx_sorted.len() / 2];
+    let conf = lag.information().to_vec();
     let radius = spec.radius_px;
     let mut trackers: Vec<Vec<Box<dyn phasemag::track::Tracker>>> = Vec::new();
     let mut hist = vec![(Vec::new(), Vec::new()); alphas.len()];
-    let (mut e2, mut n2, mut f2, mut m2) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    let (mut x2, mut nx) = (0.0f64, 0.0f64);
+    let nodes = grid.points();
+    // Per node: squared error summed over frames, and whether it is judged (one motion).
+    let mut err = vec![0.0f64; nodes.len()];
+    let mut judged = vec![false; nodes.len()];
+    let mut far = vec![false; nodes.len()];
+    let (mut f2, mut m2) = (0.0f64, 0.0f64);
     for t in 0..sp.frames {
         let f = src.read_frame(t).unwrap();
         let outs = lag.push(t, &f).unwrap();
@@ -200,7 +212,7 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
         }
         let (d, _) = sp.displacement(sp.time(t), 1.0);
         let u = &lag.last_field().unwrap().u;
-        for (k, (x, y)) in grid.points().into_iter().enumerate() {
+        for (k, &(x, y)) in nodes.iter().enumerate() {
             // Signed distance to the square's boundary at rest (> 0 inside).
             let inside = (half - (x - cx).abs()).min(half - (y - cy).abs());
             // Flat background: every node with structure sees the square's edges. Textured
@@ -214,14 +226,10 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
             } else {
                 None
             };
-            if let (true, Some(truth)) = (conf[k][0] >= median, truth) {
-                e2 += (u[k][0] - truth).powi(2);
-                n2 += 1.0;
-                let far = radius + 3.0 * lag.wavelength();
-                if !sp.background_texture || inside.abs() > far {
-                    x2 += (u[k][0] - truth).powi(2);
-                    nx += 1.0;
-                }
+            if let Some(truth) = truth {
+                err[k] += (u[k][0] - truth).powi(2);
+                judged[k] = true;
+                far[k] = !sp.background_texture || inside.abs() > radius + 3.0 * lag.wavelength();
             }
             if conf[k] == [0.0; 2] && inside > radius {
                 f2 += (u[k][0] - d).powi(2);
@@ -229,13 +237,73 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
             }
         }
     }
+    let frames = sp.frames as f64;
+    // Confidence over the whole clip (every frame measured, in either temporal filter).
+    let confidence: Vec<f64> = lag.confidence().iter().map(|c| c[0]).collect();
+    let information: Vec<f64> = conf.iter().map(|c| c[0]).collect();
+    let spread = lag.spread();
+    // RMS error at the judged nodes in the top half of `score` (all of them, and those beyond
+    // the band's reach), and the share of the judged nodes inside the square that are there.
+    let top_half = |score: &[f64]| -> (f64, f64, f64) {
+        let mut s: Vec<f64> = score.iter().cloned().filter(|c| *c > 0.0).collect();
+        s.sort_by(|a, b| a.total_cmp(b));
+        let median = s[s.len() / 2];
+        let (mut e2, mut n2, mut x2, mut nx) = (0.0, 0.0, 0.0, 0.0);
+        let (mut sq, mut sq_top) = (0.0, 0.0);
+        for (k, &(x, y)) in nodes.iter().enumerate() {
+            if !judged[k] || score[k] <= 0.0 {
+                continue;
+            }
+            let top = score[k] >= median;
+            if (half - (x - cx).abs()).min(half - (y - cy).abs()) > 0.0 {
+                sq += 1.0;
+                sq_top += top as u8 as f64;
+            }
+            if top {
+                e2 += err[k];
+                n2 += frames;
+                if far[k] {
+                    x2 += err[k];
+                    nx += frames;
+                }
+            }
+        }
+        (
+            (e2 / f64::max(n2, 1.0)).sqrt(),
+            (x2 / f64::max(nx, 1.0)).sqrt(),
+            sq_top / f64::max(sq, 1.0),
+        )
+    };
+    let (field_rms, far_rms, square_share) = top_half(&confidence);
+    let (information_rms, _, information_share) = top_half(&information);
+    // Median motion spread deep inside the square (one motion) and in the background within
+    // 48 px outside its edge (beside the motion boundary).
+    let median_spread = |keep: &dyn Fn(f64) -> bool| -> f64 {
+        let mut v: Vec<f64> = nodes
+            .iter()
+            .enumerate()
+            .filter(|(k, &(x, y))| {
+                conf[*k][0] > 0.0 && keep((half - (x - cx).abs()).min(half - (y - cy).abs()))
+            })
+            .map(|(k, _)| spread[k])
+            .collect();
+        v.sort_by(|a, b| a.total_cmp(b));
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let spread_inside = median_spread(&|d| d > 32.0);
+    let spread_boundary = median_spread(&|d| (-48.0..0.0).contains(&d));
     let p2p = |v: &[f64]| {
         v.iter().cloned().fold(f64::MIN, f64::max) - v.iter().cloned().fold(f64::MAX, f64::min)
     };
     Measured {
         p2p: hist.iter().map(|(k, c)| (p2p(k), p2p(c))).collect(),
-        field_rms: (e2 / n2.max(1.0)).sqrt(),
-        far_rms: (x2 / nx.max(1.0)).sqrt(),
+        field_rms,
+        far_rms,
+        square_share,
+        information_rms,
+        information_share,
+        spread_inside,
+        spread_boundary,
         filled_rms: (f2 / m2.max(1.0)).sqrt(),
     }
 }
@@ -260,8 +328,8 @@ fn lagrangian_magnifies_a_rigid_square_faithfully() {
     let m = run_lagrangian(&sp, &alphas, Temporal::Ideal);
     let band = inband(&sp);
     eprintln!(
-        "flat: field RMS {:.4} px, filled {:.4} px, p2p {:?}",
-        m.field_rms, m.filled_rms, m.p2p
+        "flat: field RMS {:.4} px at top-half confidence, {:.4} px by information alone, filled {:.4} px, p2p {:?}",
+        m.field_rms, m.information_rms, m.filled_rms, m.p2p
     );
     // Measured 0.0134 px (0.017 when the current band was read at whole band pixels), and
     // 0.0135 px for the filled interior.
@@ -295,16 +363,42 @@ fn lagrangian_on_textured_background_streams_with_butterworth() {
     let alphas = [0.0, 10.0];
     let ideal = run_lagrangian(&sp, &alphas, Temporal::Ideal);
     eprintln!(
-        "textured: field RMS {:.4} px, beyond the band's reach {:.4} px, p2p {:?}",
-        ideal.field_rms, ideal.far_rms, ideal.p2p
+        "textured: field RMS {:.4} px at top-half confidence ({:.0} % of the square's judged nodes there), {:.4} px ranked by information alone ({:.0} %), beyond the band's reach {:.4} px; motion spread inside {:.4} px, beside the boundary {:.4} px; p2p {:?}",
+        ideal.field_rms,
+        100.0 * ideal.square_share,
+        ideal.information_rms,
+        100.0 * ideal.information_share,
+        ideal.far_rms,
+        ideal.spread_inside,
+        ideal.spread_boundary,
+        ideal.p2p
     );
-    // Measured 0.024 px: background windows within about three wavelengths of the square's
-    // strong edge follow a part of its motion (the band's filters reach that far). Beyond
-    // that reach 0.0025 px.
+    // Measured 0.0030 px (83 % of the square's judged nodes in the top half). Ranked by the
+    // reference's information alone 0.0238 px (31 %): background windows within about three
+    // wavelengths of the square's strong edge follow a part of its motion (the band's filters
+    // reach that far), and only their fit residual tells them from windows of one motion
+    // (median spread 0.011 px deep in the square, 0.07 px beside its edge). Beyond the
+    // band's reach 0.0025 px.
     assert!(
-        ideal.field_rms < 0.08,
+        ideal.field_rms < 0.02,
         "field RMS error {} px",
         ideal.field_rms
+    );
+    assert!(
+        ideal.square_share > 0.5,
+        "the moving square left the top half of confidence: {}",
+        ideal.square_share
+    );
+    assert!(
+        ideal.spread_boundary > 3.0 * ideal.spread_inside,
+        "motion spread beside the boundary {} px vs inside {} px",
+        ideal.spread_boundary,
+        ideal.spread_inside
+    );
+    assert!(
+        ideal.information_rms < 0.08,
+        "field RMS error ranked by information {} px",
+        ideal.information_rms
     );
     assert!(
         ideal.far_rms < 0.02,
@@ -336,6 +430,14 @@ fn lagrangian_on_textured_background_streams_with_butterworth() {
     );
     // α = 0 leaves the motion as it is.
     assert!((bw.p2p[0].0 / sp.p2p - 1.0).abs() < 0.02, "{:?}", bw.p2p[0]);
+    // Streaming, the confidence gathers the fit residual frame by frame; over the whole
+    // stream it is the ideal run's (the field does not depend on the temporal filter).
+    assert!(
+        (bw.field_rms - ideal.field_rms).abs() < 1e-6,
+        "Butterworth field RMS {} px vs ideal {} px",
+        bw.field_rms,
+        ideal.field_rms
+    );
 }
 
 #[test]
@@ -500,14 +602,16 @@ fn lagrangian_butterworth_shard_matches_the_whole_run() {
 /// The field against the truth on the full-size textured Table 1 clip (1000×500, 220 px square
 /// on a textured background, 5.8 px at 5 Hz, 125 frames), where the motion spans band pixels at
 /// the measurement level and the warped windows matter; at the top-half-confidence nodes whose
-/// window and one wavelength see one motion, as in the small test. Measured 0.040 px: the
-/// issue's 0.02 is not met at every such node. The error sits at the motion boundary:
-/// background nodes 32-40 px outside the square follow 0.25 px RMS of its motion, 40-48 px
-/// 0.062, 48-56 px 0.033, 56-64 px 0.013 (the band's filters reach about three wavelengths,
-/// 48 px at level 2, beyond the window's 16); inside the square 0.004 px at every distance,
-/// the background beyond 64 px ≤ 0.009 px. Beyond the window and three wavelengths of the
-/// boundary the RMS is 0.0025 px, asserted within 0.02. ≈ 2.5 minutes on lavapipe:
-/// `make test-long`.
+/// window and one wavelength see one motion, as in the small test. Measured 0.0008 px, with
+/// 56 % of the square's judged nodes in the top half. Ranked by the reference's information
+/// alone 0.040 px (75 %): the error sits at the motion boundary, background nodes 32-40 px
+/// outside the square follow 0.25 px RMS of its motion, 40-48 px 0.062, 48-56 px 0.033,
+/// 56-64 px 0.013 (the band's filters reach about three wavelengths, 48 px at level 2, beyond
+/// the window's 16); inside the square 0.004 px at every distance. Those windows hold two
+/// motions, and their fit residual says so: median motion spread 0.013 px deep in the square,
+/// 0.22 px 0-32 px outside it, 0.05 px at 32-48 px, which the confidence discounts. Beyond
+/// the window and three wavelengths of the boundary the RMS is 0.0025 px by information.
+/// ≈ 2.5 minutes on lavapipe: `make test-long`.
 #[test]
 #[ignore = "the full-size clip takes ≈ 2 minutes on lavapipe: make test-long"]
 fn lagrangian_field_on_the_full_size_textured_clip() {
@@ -521,10 +625,22 @@ fn lagrangian_field_on_the_full_size_textured_clip() {
     };
     let m = run_lagrangian(&sp, &[0.0], Temporal::Ideal);
     eprintln!(
-        "full-size textured: field RMS {:.4} px, beyond the band's reach {:.4} px",
-        m.field_rms, m.far_rms
+        "full-size textured: field RMS {:.4} px at top-half confidence ({:.0} % of the square's judged nodes), {:.4} px by information alone ({:.0} %), beyond the band's reach {:.4} px; motion spread inside {:.4} px, beside the boundary {:.4} px",
+        m.field_rms,
+        100.0 * m.square_share,
+        m.information_rms,
+        100.0 * m.information_share,
+        m.far_rms,
+        m.spread_inside,
+        m.spread_boundary
     );
-    assert!(m.field_rms < 0.05, "field RMS error {} px", m.field_rms);
+    assert!(m.field_rms < 0.02, "field RMS error {} px", m.field_rms);
+    assert!(m.square_share > 0.5, "square share {}", m.square_share);
+    assert!(
+        m.information_rms < 0.05,
+        "field RMS error by information {} px",
+        m.information_rms
+    );
     assert!(
         m.far_rms < 0.02,
         "field RMS error beyond the band's reach {} px",
@@ -534,8 +650,8 @@ fn lagrangian_field_on_the_full_size_textured_clip() {
 
 /// The same on the full-size flat Table 1 clip (the square on a flat background, 5.8 px of
 /// motion against the small clip's 1.74): every node with structure sees the square's edges.
-/// Measured 0.0143 px at the top-half-confidence nodes (the small clip: 0.0134), the filled
-/// interior 0.0041 px. Reading the current band at whole band pixels, as before, gave 0.031 and
+/// Measured 0.0145 px at the top-half-confidence nodes (0.0143 ranked by information alone;
+/// the small clip: 0.0134 either way), the filled interior 0.0041 px. Reading the current band at whole band pixels, as before, gave 0.031 and
 /// 0.020 px; Catmull-Rom demodulated by the local frequency 0.0265, Lanczos-3 demodulated by
 /// the band's carrier 0.0221, Lanczos-4 in every solve 0.0159, Lanczos-6 0.0157 (what is left
 /// sits 16-32 px from the edges, 0.018-0.027 px, and a Gaussian pre-blur of σ = 1 px does not
@@ -549,8 +665,8 @@ fn lagrangian_field_on_the_full_size_flat_clip() {
     }
     let m = run_lagrangian(&SynthParams::default(), &[0.0], Temporal::Ideal);
     eprintln!(
-        "full-size flat: field RMS {:.4} px, filled {:.4} px",
-        m.field_rms, m.filled_rms
+        "full-size flat: field RMS {:.4} px at top-half confidence, {:.4} px by information alone, filled {:.4} px",
+        m.field_rms, m.information_rms, m.filled_rms
     );
     assert!(m.field_rms < 0.02, "field RMS error {} px", m.field_rms);
     assert!(m.filled_rms < 0.01, "filled RMS error {} px", m.filled_rms);

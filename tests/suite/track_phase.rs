@@ -250,8 +250,8 @@ fn phase_tracker_kernel_matches_cpu() {
 }
 
 /// The displacement field's kernels (`shaders/phase_grad.wgsl`, the two images' phase slopes,
-/// then `shaders/phase_field.wgsl`) against a CPU f64 twin of the six sums per (point, band
-/// image), on seeded random coefficients, plain and warped (the current band read at the
+/// then `shaders/phase_field.wgsl`) against a CPU f64 twin of the seven sums per (point, band
+/// image; the last, `Σ w r²`, gives the fit residual), on seeded random coefficients, plain and warped (the current band read at the
 /// window moved by the estimate, by Lanczos interpolation of the band demodulated by its
 /// carrier, modulo the size). Points lie near the
 /// borders too (the window is clamped), estimates span several band pixels. Tolerance: 1e-4
@@ -314,7 +314,7 @@ fn field_kernel_matches_cpu() {
         let bp = g.buffer_from("pts", &pts).unwrap();
         let bk = g.buffer_from("carriers", &carriers).unwrap();
         let bs = g
-            .buffer("sums", (pts.len() * count * 6 * 4) as u64)
+            .buffer("sums", (pts.len() * count * 7 * 4) as u64)
             .unwrap();
         let bf = g.buffer_from("fp", &[fp]).unwrap();
         let slope_kernel = g.kernel_from(&slopes_kernel_source()).unwrap();
@@ -357,10 +357,10 @@ fn field_kernel_matches_cpu() {
         }
         b.dispatch(&kernel, &bind, grid);
         g.submit(&b);
-        let got: Vec<f32> = g.read(&bs, 0, pts.len() * count * 6).unwrap();
+        let got: Vec<f32> = g.read(&bs, 0, pts.len() * count * 7).unwrap();
         let (sx, sy) = (fp.sx as f64, fp.sy as f64);
         let (rx, ry) = (fp.rx as f64, fp.ry as f64);
-        let mut want = vec![[0.0f64; 6]; pts.len() * count];
+        let mut want = vec![[0.0f64; 7]; pts.len() * count];
         for (p, pt) in pts.iter().enumerate() {
             let (cx, cy) = (pt[0] as f64 * sx, pt[1] as f64 * sy);
             let clampi = |lo: f64, hi: f64, n: usize| -> (usize, usize) {
@@ -428,21 +428,22 @@ fn field_kernel_matches_cpu() {
                         let w = weight(cr, c);
                         add_sums(acc, w, gx, gy, r);
                         acc[5] += w;
+                        acc[6] += w * r * r;
                     }
                 }
             }
         }
-        for q in 0..6 {
+        for q in 0..7 {
             let scale = want
                 .iter()
                 .fold(0.0f64, |m, v| m.max(v[q].abs()))
                 .max(1e-30);
             for (k, w) in want.iter().enumerate() {
-                let e = (got[k * 6 + q] as f64 - w[q]).abs() / scale;
+                let e = (got[k * 7 + q] as f64 - w[q]).abs() / scale;
                 assert!(
                     e <= 1e-4,
                     "warped {warped} ({lobes} lobes), item {k} sum {q}: GPU {} vs CPU {} ({e:.2e})",
-                    got[k * 6 + q],
+                    got[k * 7 + q],
                     w[q]
                 );
             }
@@ -599,4 +600,73 @@ fn a_meter_of_some_levels_equals_the_full_one_there() {
         assert_eq!(a, b, "level {}", s.level);
     }
     assert!(PhaseMeter::with_levels(g, &fft, full.bank().clone(), &[99]).is_err());
+}
+
+/// `field::residual` against the residual evaluated pixel by pixel: seeded pixels with weights
+/// `w`, slopes `g` and residual phases `r`; the solution `δ = −M⁻¹ b` of the normal equations
+/// leaves `Σ w (r + g·δ)² / Σ w`, which the closed form must equal (1e-9 relative). And the
+/// physics: a window whose weight is a fraction `f` at a motion `Δ` px from the rest's, slopes
+/// along x only, leaves `f (1 − f) (g Δ)²`; one motion leaves 0.
+#[test]
+fn field_residual_is_the_fits() {
+    use phasemag::field::residual;
+    let mut rng = crate::common::Rng::new(11);
+    for _ in 0..20 {
+        let px: Vec<[f64; 4]> = (0..40)
+            .map(|_| {
+                // Rng::next is uniform on [−0.5, 0.5).
+                [
+                    0.6 + rng.next(),
+                    2.0 * rng.next(),
+                    2.0 * rng.next(),
+                    1.2 * rng.next(),
+                ]
+            })
+            .collect();
+        let mut m = [0.0f64; 7];
+        for &[w, gx, gy, r] in &px {
+            let mut acc = [0.0f64; 5];
+            add_sums(&mut acc, w, gx, gy, r);
+            for q in 0..5 {
+                m[q] += acc[q];
+            }
+            m[5] += w;
+            m[6] += w * r * r;
+        }
+        let ridge = 1e-6 * (m[0] + m[2]);
+        let (a, b, c) = (m[0] + ridge, m[1], m[2] + ridge);
+        let det = a * c - b * b;
+        let dx = -(c * m[3] - b * m[4]) / det;
+        let dy = -(a * m[4] - b * m[3]) / det;
+        let direct: f64 = px
+            .iter()
+            .map(|&[w, gx, gy, r]| w * (r + gx * dx + gy * dy).powi(2))
+            .sum::<f64>()
+            / m[5];
+        // The ridge's own term, ridge·|δ|², is what the closed form leaves out.
+        let direct = direct + ridge * (dx * dx + dy * dy) / m[5];
+        let got = residual(m);
+        assert!(
+            (got - direct).abs() <= 1e-9 * direct.max(1e-12),
+            "closed form {got} vs direct {direct}"
+        );
+    }
+    // Two motions: fraction f of the weight moved by Δ against the rest, at the estimate 0.
+    let (g, delta) = (0.4, 1.5);
+    for f in [0.0, 0.1, 0.25, 0.5] {
+        let mut m = [0.0f64; 7];
+        for (w, d) in [(f, delta), (1.0 - f, 0.0)] {
+            // r = g · d: the phase the window's pixels moved by d show at the estimate 0.
+            let r = g * d;
+            m[0] += w * g * g;
+            m[3] += w * g * r;
+            m[5] += w;
+            m[6] += w * r * r;
+            // A weak y structure keeps the system well-posed.
+            m[2] += 1e-3 * w;
+        }
+        let want = f * (1.0 - f) * (g * delta).powi(2);
+        let got = residual(m);
+        assert!((got - want).abs() < 1e-6, "f {f}: residual {got} vs {want}");
+    }
 }
