@@ -177,6 +177,13 @@ def test_sweep_returns_its_tables(tmp_path):
     assert sorted(r["sweep"]["alpha"]) == [0, 0, 0, 0, 3, 3, 3, 3]
     assert set(r["sweep"]["magnification"]) == {"eulerian", "lagrangian"}
     assert set(r["fits"]["role"]) == {"independent", "consistency check"}
+    # The Lagrangian report says where its displacement field holds more than one motion.
+    assert "the displacement field over the ROI, median motion spread" in Path(
+        r["report"], "report.md").read_text()
+    spread = json.loads(Path(r["report"], "lagrangian", "summary.json").read_text())["field_spread"]
+    assert spread["nodes"] > 0 and 0 <= spread["over"] <= spread["nodes"]
+    assert 0 <= spread["median_px"] < spread["limit_px"]
+    assert json.loads(Path(r["report"], "eulerian", "summary.json").read_text())["field_spread"] is None
 
 
 def test_errors_are_python_exceptions(clip):

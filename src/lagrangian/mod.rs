@@ -71,6 +71,25 @@ pub use fill::Fill;
 /// motion boundary spread 0.05-0.8 px.
 pub const SPREAD_SCALE_PX: f64 = 0.02;
 
+/// The motion spread above which a node's window is reported as holding more than one motion
+/// ([`SpreadSummary`]): five times [`SPREAD_SCALE_PX`], where the confidence has fallen to a
+/// twenty-sixth of the information.
+pub const SPREAD_LIMIT_PX: f64 = 5.0 * SPREAD_SCALE_PX;
+
+/// The field's motion spread over a set of nodes ([`LagrangianMagnifier::spread_summary`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SpreadSummary {
+    /// Measured nodes counted.
+    pub nodes: usize,
+    /// Their median motion spread, px.
+    pub median_px: f64,
+    /// [`SPREAD_LIMIT_PX`], px.
+    pub limit_px: f64,
+    /// Nodes whose spread exceeds it (windows holding more than one motion: motion
+    /// boundaries, occlusions, noise).
+    pub over: usize,
+}
+
 /// How the displacement field is sampled.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct FieldSpec {
@@ -524,6 +543,39 @@ impl<'g> LagrangianMagnifier<'g> {
     pub fn spread(&self) -> Vec<f64> {
         let l = self.field.wavelength() / (2.0 * std::f64::consts::PI);
         self.residual().into_iter().map(|r| l * r.sqrt()).collect()
+    }
+
+    /// The motion spread over the measured nodes inside `roi` (every measured node without
+    /// one): where the field is least to be trusted. `None` when no measured node lies there.
+    pub fn spread_summary(&self, roi: Option<crate::track::Roi>) -> Option<SpreadSummary> {
+        let inside = |x: f64, y: f64| match roi {
+            None => true,
+            Some(r) => {
+                x >= r.x as f64
+                    && x < (r.x + r.w) as f64
+                    && y >= r.y as f64
+                    && y < (r.y + r.h) as f64
+            }
+        };
+        let mut s: Vec<f64> = self
+            .spread()
+            .into_iter()
+            .zip(&self.conf)
+            .zip(self.plan.grid.points())
+            .filter(|((_, c), (x, y))| **c != [0.0; 2] && inside(*x, *y))
+            .map(|((s, _), _)| s)
+            .collect();
+        if s.is_empty() {
+            return None;
+        }
+        s.sort_by(|a, b| a.total_cmp(b));
+        let limit_px = SPREAD_LIMIT_PX;
+        Some(SpreadSummary {
+            nodes: s.len(),
+            median_px: s[s.len() / 2],
+            limit_px,
+            over: s.iter().filter(|v| **v > limit_px).count(),
+        })
     }
 
     /// Per node: the field's fit residual, the weighted mean squared phase residual at the

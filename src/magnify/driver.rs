@@ -691,21 +691,10 @@ fn magnify_lagrangian(
         pb.inc();
     }
     // Where the field is least to be trusted: windows whose pixels disagree about the motion.
-    let mut sorted: Vec<f64> = lag
-        .spread()
-        .into_iter()
-        .zip(lag.information())
-        .filter(|(_, c)| **c != [0.0; 2])
-        .map(|(s, _)| s)
-        .collect();
-    if !sorted.is_empty() {
-        sorted.sort_by(|a, b| a.total_cmp(b));
-        let limit = 5.0 * crate::lagrangian::SPREAD_SCALE_PX;
+    if let Some(s) = lag.spread_summary(None) {
         observer.message(&format!(
-            "Lagrangian field: median motion spread {:.3} px; {} of {} measured nodes spread over {limit:.2} px (windows holding more than one motion: motion boundaries, occlusions, noise), their confidence discounted",
-            sorted[sorted.len() / 2],
-            sorted.iter().filter(|s| **s > limit).count(),
-            sorted.len()
+            "Lagrangian field: median motion spread {:.3} px; {} of {} measured nodes spread over {:.2} px (windows holding more than one motion: motion boundaries, occlusions, noise), their confidence discounted",
+            s.median_px, s.over, s.nodes, s.limit_px
         ));
     }
     Ok(MagnifyTimes {

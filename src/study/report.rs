@@ -1153,6 +1153,12 @@ fn comparison_findings(results: &[SweepResult]) -> String {
                 r.alpha_bound
             )
         });
+        if let Some(f) = &r.field_spread {
+            out.push(format!(
+                "{}: the displacement field over the ROI, median motion spread {:.3} px; {} of {} measured nodes spread over {:.2} px (their windows hold more than one motion; the field there is least to be trusted)",
+                r.magnification, f.median_px, f.over, f.nodes, f.limit_px
+            ));
+        }
         best.push((r.magnification.clone(), worst, list.join(", ")));
     }
     if let Some(b) = best

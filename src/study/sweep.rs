@@ -229,6 +229,10 @@ pub struct SweepResult {
     pub fidelity: Vec<VariantResult>,
     /// Trackers that failed, with why.
     pub failures: Vec<String>,
+    /// Lagrangian: the displacement field's motion spread over the nodes inside the ROI
+    /// (where its windows hold more than one motion, the field and so the magnified motion
+    /// are least to be trusted); `None` for Eulerian.
+    pub field_spread: Option<crate::lagrangian::SpreadSummary>,
     /// True history δ(t), px.
     #[serde(skip)]
     pub truth: Vec<f64>,
@@ -436,6 +440,7 @@ pub fn run_sweep(
         fits: main.result.fits,
         fidelity,
         failures: main.result.failures,
+        field_spread: main.field_spread,
         truth,
         histories: main.histories,
         slices: main.slices,
@@ -499,6 +504,7 @@ struct VariantOut {
     histories: Vec<(usize, String, String, Vec<f64>)>,
     slices: Vec<Vec<Vec<f32>>>,
     peak_frames: Vec<Vec<f32>>,
+    field_spread: Option<crate::lagrangian::SpreadSummary>,
 }
 
 /// Magnify for every α with `mp`, enhance, track, and fit. `visuals` keeps the slices and peak
@@ -739,5 +745,9 @@ fn run_variant(
         histories,
         slices,
         peak_frames,
+        field_spread: match &mag {
+            Engine::Lagrangian(m) => m.spread_summary(Some(roi)),
+            Engine::Eulerian(_) => None,
+        },
     })
 }

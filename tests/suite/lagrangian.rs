@@ -140,6 +140,9 @@ struct Measured {
     /// (over 32 px from its edge) and in the background within 48 px outside it.
     spread_inside: f64,
     spread_boundary: f64,
+    /// [`LagrangianMagnifier::spread_summary`] over the whole frame and over the trackers' ROI.
+    summary_frame: phasemag::lagrangian::SpreadSummary,
+    summary_roi: phasemag::lagrangian::SpreadSummary,
     /// The same beyond the band's spatial reach of the motion boundary (the window and three
     /// wavelengths, `radius + 3 · 4 · 2^L` px), px; equal to `field_rms` on a flat background.
     far_rms: f64,
@@ -304,6 +307,8 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
         information_share,
         spread_inside,
         spread_boundary,
+        summary_frame: lag.spread_summary(None).expect("measured nodes"),
+        summary_roi: lag.spread_summary(Some(roi)).expect("nodes in the ROI"),
         filled_rms: (f2 / m2.max(1.0)).sqrt(),
     }
 }
@@ -394,6 +399,15 @@ fn lagrangian_on_textured_background_streams_with_butterworth() {
         "motion spread beside the boundary {} px vs inside {} px",
         ideal.spread_boundary,
         ideal.spread_inside
+    );
+    // The summary magnify and the sweep report: nodes beside the boundary spread over the
+    // limit, none inside the square where the trackers look.
+    let (fr, ro) = (ideal.summary_frame, ideal.summary_roi);
+    eprintln!("spread summary: frame {fr:?}, ROI {ro:?}");
+    assert!(fr.over > 0 && fr.over < fr.nodes / 2, "{fr:?}");
+    assert!(
+        ro.nodes > 0 && ro.nodes < fr.nodes && ro.over == 0,
+        "{ro:?}"
     );
     assert!(
         ideal.information_rms < 0.08,
