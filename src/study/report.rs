@@ -894,6 +894,12 @@ pub fn findings(r: &SweepResult) -> String {
             shortfall(b.psi)
         ));
     }
+    if let Some(f) = &r.field_spread {
+        out.push(format!(
+            "the displacement field over the ROI has a median motion spread of {:.3} px, and {} of its {} measured nodes spread over {:.2} px: their windows hold more than one motion (a motion boundary, an occlusion) or noise, and the field there is least to be trusted",
+            f.median_px, f.over, f.nodes, f.limit_px
+        ));
+    }
     let mut s = out.join("; ");
     if let Some(c) = s.get_mut(0..1) {
         c.make_ascii_uppercase();
