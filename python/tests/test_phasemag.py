@@ -178,7 +178,7 @@ def test_sweep_returns_its_tables(tmp_path):
     assert set(r["sweep"]["magnification"]) == {"eulerian", "lagrangian"}
     assert set(r["fits"]["role"]) == {"independent", "consistency check"}
     # The Lagrangian report says where its displacement field holds more than one motion.
-    assert "the displacement field over the ROI, median motion spread" in Path(
+    assert "lagrangian: the displacement field over the ROI has a median motion spread" in Path(
         r["report"], "report.md").read_text()
     spread = json.loads(Path(r["report"], "lagrangian", "summary.json").read_text())["field_spread"]
     assert spread["nodes"] > 0 and 0 <= spread["over"] <= spread["nodes"]

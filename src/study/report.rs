@@ -895,10 +895,7 @@ pub fn findings(r: &SweepResult) -> String {
         ));
     }
     if let Some(f) = &r.field_spread {
-        out.push(format!(
-            "the displacement field over the ROI has a median motion spread of {:.3} px, and {} of its {} measured nodes spread over {:.2} px: their windows hold more than one motion (a motion boundary, an occlusion) or noise, and the field there is least to be trusted",
-            f.median_px, f.over, f.nodes, f.limit_px
-        ));
+        out.push(field_spread_text(f));
     }
     let mut s = out.join("; ");
     if let Some(c) = s.get_mut(0..1) {
@@ -906,6 +903,14 @@ pub fn findings(r: &SweepResult) -> String {
     }
     s.push('.');
     s
+}
+
+/// What the Lagrangian field's motion spread over the ROI says (a clause of the findings).
+fn field_spread_text(f: &crate::lagrangian::SpreadSummary) -> String {
+    format!(
+        "the displacement field over the ROI has a median motion spread of {:.3} px, and {} of its {} measured nodes spread over {:.2} px (their windows hold more than one motion, at a motion boundary or an occlusion, or noise: the field there is least to be trusted)",
+        f.median_px, f.over, f.nodes, f.limit_px
+    )
 }
 
 fn method_title(m: &str) -> &'static str {
@@ -1160,10 +1165,7 @@ fn comparison_findings(results: &[SweepResult]) -> String {
             )
         });
         if let Some(f) = &r.field_spread {
-            out.push(format!(
-                "{}: the displacement field over the ROI, median motion spread {:.3} px; {} of {} measured nodes spread over {:.2} px (their windows hold more than one motion; the field there is least to be trusted)",
-                r.magnification, f.median_px, f.over, f.nodes, f.limit_px
-            ));
+            out.push(format!("{}: {}", r.magnification, field_spread_text(f)));
         }
         best.push((r.magnification.clone(), worst, list.join(", ")));
     }
