@@ -181,8 +181,9 @@ def test_sweep_returns_its_tables(tmp_path):
     assert "lagrangian: the displacement field over the ROI has a median motion spread" in Path(
         r["report"], "report.md").read_text()
     spread = json.loads(Path(r["report"], "lagrangian", "summary.json").read_text())["field_spread"]
-    assert spread["nodes"] > 0 and 0 <= spread["over"] <= spread["nodes"]
-    assert 0 <= spread["median_px"] < spread["limit_px"]
+    # Over the whole clip, and the flat square's nodes each see one motion.
+    assert spread["frames"] == 25 and spread["nodes"] > 0 and spread["over"] == 0
+    assert 0 < spread["median_px"] < spread["limit_px"]
     assert json.loads(Path(r["report"], "eulerian", "summary.json").read_text())["field_spread"] is None
 
 

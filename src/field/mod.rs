@@ -307,7 +307,7 @@ pub fn band_carrier(band: &crate::pyramid::BandFilter) -> [f64; 2] {
 /// the Schur complements (what each component keeps once the other is free), with the phase
 /// solver's ridge.
 pub fn confidence(m: [f64; 3]) -> [f64; 2] {
-    let ridge = 1e-6 * (m[0] + m[2]);
+    let ridge = crate::track::phase::RIDGE * (m[0] + m[2]);
     let (a, b, c) = (m[0] + ridge, m[1], m[2] + ridge);
     if !(a > 0.0 && c > 0.0) {
         return [0.0; 2];
@@ -321,11 +321,16 @@ pub fn confidence(m: [f64; 3]) -> [f64; 2] {
 /// to first order in the update, the residual at the updated estimate). Under one motion in
 /// the window it is the phase noise; where the window holds two motions (an object's edge
 /// and the background beside it, each a part of its weight) it grows with their difference.
+/// 0 for a window without weight; infinite when a sum is not finite.
 pub fn residual(m: [f64; 7]) -> f64 {
-    if m[5].is_nan() || m[5] <= 0.0 {
+    if m.iter().any(|v| !v.is_finite()) {
+        // A window that read non-finite values fits nothing.
+        return f64::INFINITY;
+    }
+    if m[5] <= 0.0 {
         return 0.0;
     }
-    let ridge = 1e-6 * (m[0] + m[2]);
+    let ridge = crate::track::phase::RIDGE * (m[0] + m[2]);
     let (a, b, c) = (m[0] + ridge, m[1], m[2] + ridge);
     let det = a * c - b * b;
     let explained = if det.is_finite() && det > 0.0 {

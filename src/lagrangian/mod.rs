@@ -23,10 +23,11 @@
 //!    strong moving edge carries part of the edge's phase and follows part of its motion (on
 //!    the textured Table 1 square, 0.25 px RMS 32-40 px outside its edge). The fit's residual
 //!    says it, frame by frame: converted to displacement, the window's motion spread
-//!    ([`LagrangianMagnifier::spread`]) is 0.003-0.02 px under one motion and 0.05-0.8 px
-//!    beside the boundary, and the reported confidence is the information discounted by it
-//!    ([`LagrangianMagnifier::confidence`], halved at [`SPREAD_SCALE_PX`]).
-//! 2. **Fill.** Nodes without structure are filled by confidence-weighted multi-scale
+//!    ([`LagrangianMagnifier::spread`]) is about 0.003-0.02 px under one motion and more beside
+//!    the boundary (medians 0.05-0.22 px), and the reported confidence is the information
+//!    discounted by it ([`LagrangianMagnifier::confidence`], halved at [`SPREAD_SCALE_PX`]).
+//!    It reports where the field is wrong; the estimate and the render are as measured.
+//! 2. **Fill.** Nodes without structure are filled by information-weighted multi-scale
 //!    normalised convolution ([`fill`]): push-pull rather than one Gaussian kernel because flat
 //!    interiors can be far wider than any kernel that would not blur the measured field. The
 //!    per-pixel field is the bilinear interpolation of the filled nodes (with `--field-step 1`
@@ -66,9 +67,10 @@ pub use fill::Fill;
 
 /// The motion spread (px, [`LagrangianMagnifier::spread`]) at which a node's confidence is
 /// halved ([`LagrangianMagnifier::confidence`]): the field's accuracy target. Windows that hold
-/// one motion fit within it on the Table 1 synthetics (0.003 px static, 0.01-0.02 px moving
-/// 1.7-5.8 px, where the warped read's interpolation adds to the residual); windows beside a
-/// motion boundary spread 0.05-0.8 px.
+/// one motion fit to about it on the Table 1 synthetics (medians: static background
+/// 0.003-0.011 px, moving 1.7-5.8 px 0.010-0.021 px, where the warped read's interpolation adds
+/// to the residual); windows beside a motion boundary spread more (medians 0.05-0.22 px, up to
+/// 0.86 px).
 pub const SPREAD_SCALE_PX: f64 = 0.02;
 
 /// The motion spread above which a node's window is reported as holding more than one motion
@@ -79,6 +81,8 @@ pub const SPREAD_LIMIT_PX: f64 = 5.0 * SPREAD_SCALE_PX;
 /// The field's motion spread over a set of nodes ([`LagrangianMagnifier::spread_summary`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct SpreadSummary {
+    /// Frames the spread is averaged over (a Butterworth shard's: its warm-up and its range).
+    pub frames: usize,
     /// Measured nodes counted.
     pub nodes: usize,
     /// Their median motion spread, px.
@@ -513,13 +517,15 @@ impl<'g> LagrangianMagnifier<'g> {
     /// node's window fits one motion over the frames measured so far:
     /// `information / (1 + (s / s₀)²)`, `s` the node's motion spread ([`Self::spread`]) and
     /// `s₀` = [`SPREAD_SCALE_PX`]. A window that holds one motion fits it to within the
-    /// interpolation and the noise (on the Table 1 synthetics 0.003-0.02 px) and keeps most of
-    /// its information; one that holds two (an object's strong edge and the static texture
-    /// beside it, each a part of the weight) shows their difference in its spread (0.05-0.8 px
-    /// within three wavelengths outside the textured square) and its confidence falls
-    /// accordingly. 0 where masked; before any frame is measured, the information itself. The
-    /// fill keeps the reference's information ([`Self::information`]): it is fixed before the
-    /// first frame, and it commutes with the temporal filter.
+    /// interpolation and the noise (on the Table 1 synthetics about 0.003-0.02 px) and keeps
+    /// most of its information; one that holds two (an object's strong edge and the static
+    /// texture beside it, each a part of the weight) shows their difference in its spread
+    /// (medians 0.05-0.22 px within three wavelengths outside the textured square) and its
+    /// confidence falls accordingly. 0 where masked; before any frame is measured, the
+    /// information itself. The fill keeps the reference's information ([`Self::information`]):
+    /// weighting it by this confidence made the dragged nodes worse (they are filled from a
+    /// neighbourhood that holds the edge), and a Butterworth stream must fix it before its
+    /// first frame.
     pub fn confidence(&self) -> Vec<[f64; 2]> {
         self.conf
             .iter()
@@ -539,15 +545,21 @@ impl<'g> LagrangianMagnifier<'g> {
     /// fit's residual phase converted to displacement at the measurement level's wavelength
     /// `λ`, `λ √χ / 2π` (`χ` = [`Self::residual`]). Under one motion it is the fit's noise and
     /// interpolation error; where a fraction `f` of the window's weight moves by `Δ` against
-    /// the rest it is about `√(f (1 − f)) |Δ|` (RMS over the frames). 0 where masked.
+    /// the rest it is about `√(f (1 − f)) |Δ|` (RMS over the frames) for slopes along `Δ`, less
+    /// for bands of other orientations. 0 where masked; infinite where a window read
+    /// non-finite values.
     pub fn spread(&self) -> Vec<f64> {
         let l = self.field.wavelength() / (2.0 * std::f64::consts::PI);
         self.residual().into_iter().map(|r| l * r.sqrt()).collect()
     }
 
     /// The motion spread over the measured nodes inside `roi` (every measured node without
-    /// one): where the field is least to be trusted. `None` when no measured node lies there.
+    /// one): where the field is least to be trusted. `None` before any frame is measured or
+    /// when no measured node lies there.
     pub fn spread_summary(&self, roi: Option<crate::track::Roi>) -> Option<SpreadSummary> {
+        if self.measured == 0 {
+            return None;
+        }
         let inside = |x: f64, y: f64| match roi {
             None => true,
             Some(r) => {
@@ -571,6 +583,7 @@ impl<'g> LagrangianMagnifier<'g> {
         s.sort_by(|a, b| a.total_cmp(b));
         let limit_px = SPREAD_LIMIT_PX;
         Some(SpreadSummary {
+            frames: self.measured,
             nodes: s.len(),
             median_px: s[s.len() / 2],
             limit_px,
@@ -597,10 +610,13 @@ impl<'g> LagrangianMagnifier<'g> {
     }
 
     /// Butterworth: start the stream at frame `t` (a shard's warm-up start, or where a resumed
-    /// run picks up) instead of frame 0. The field's temporal prior starts afresh there.
+    /// run picks up) instead of frame 0. The field's temporal prior and its fit residual
+    /// ([`Self::residual`]) start afresh there.
     pub fn start_at(&mut self, t: usize) {
         self.next_measure = t;
         self.field.reset_history();
+        self.residual_sum.iter_mut().for_each(|r| *r = 0.0);
+        self.measured = 0;
     }
 
     /// The ideal filter needs every frame's field before the first output.

@@ -693,8 +693,8 @@ fn magnify_lagrangian(
     // Where the field is least to be trusted: windows whose pixels disagree about the motion.
     if let Some(s) = lag.spread_summary(None) {
         observer.message(&format!(
-            "Lagrangian field: median motion spread {:.3} px; {} of {} measured nodes spread over {:.2} px (windows holding more than one motion: motion boundaries, occlusions, noise), their confidence discounted",
-            s.median_px, s.over, s.nodes, s.limit_px
+            "Lagrangian field over {} frames: median motion spread {:.3} px; {} of {} measured nodes spread over {:.2} px (windows holding more than one motion: motion boundaries, occlusions, noise; the field there is least to be trusted)",
+            s.frames, s.median_px, s.over, s.nodes, s.limit_px
         ));
     }
     Ok(MagnifyTimes {

@@ -908,8 +908,8 @@ pub fn findings(r: &SweepResult) -> String {
 /// What the Lagrangian field's motion spread over the ROI says (a clause of the findings).
 fn field_spread_text(f: &crate::lagrangian::SpreadSummary) -> String {
     format!(
-        "the displacement field over the ROI has a median motion spread of {:.3} px, and {} of its {} measured nodes spread over {:.2} px (their windows hold more than one motion, at a motion boundary or an occlusion, or noise: the field there is least to be trusted)",
-        f.median_px, f.over, f.nodes, f.limit_px
+        "the displacement field over the ROI has a median motion spread of {:.3} px over {} frames, and {} of its {} measured nodes spread over {:.2} px (their windows hold more than one motion, at a motion boundary or an occlusion, or noise: the field there is least to be trusted)",
+        f.median_px, f.frames, f.over, f.nodes, f.limit_px
     )
 }
 
@@ -1116,6 +1116,9 @@ fn comparison_findings(results: &[SweepResult]) -> String {
             .iter()
             .filter(|f| f.role == "independent" && f.denoise == "none" && f.psi.is_finite())
             .collect();
+        if let Some(f) = &r.field_spread {
+            out.push(format!("{}: {}", r.magnification, field_spread_text(f)));
+        }
         if ind.is_empty() {
             continue;
         }
@@ -1164,9 +1167,6 @@ fn comparison_findings(results: &[SweepResult]) -> String {
                 r.alpha_bound
             )
         });
-        if let Some(f) = &r.field_spread {
-            out.push(format!("{}: {}", r.magnification, field_spread_text(f)));
-        }
         best.push((r.magnification.clone(), worst, list.join(", ")));
     }
     if let Some(b) = best

@@ -342,10 +342,13 @@ impl<'g> PhaseTracker<'g> {
     }
 }
 
+/// The normal equations' ridge, as a fraction of their trace: it keeps a direction without
+/// phase structure (a 1-D pattern) at its prior.
+pub(crate) const RIDGE: f64 = 1e-6;
+
 /// Solve `[m0 m1; m1 m2] dd = −[m3; m4]` and add `dd` to `d`; `None` when ill-conditioned.
 pub(crate) fn solve(mut m: [f64; 5], d: (f64, f64)) -> Option<(f64, f64)> {
-    // A small ridge keeps a direction without phase structure (a 1-D pattern) at its prior.
-    let ridge = 1e-6 * (m[0] + m[2]);
+    let ridge = RIDGE * (m[0] + m[2]);
     m[0] += ridge;
     m[2] += ridge;
     let det = m[0] * m[2] - m[1] * m[1];

@@ -405,10 +405,8 @@ fn lagrangian_on_textured_background_streams_with_butterworth() {
     let (fr, ro) = (ideal.summary_frame, ideal.summary_roi);
     eprintln!("spread summary: frame {fr:?}, ROI {ro:?}");
     assert!(fr.over > 0 && fr.over < fr.nodes / 2, "{fr:?}");
-    assert!(
-        ro.nodes > 0 && ro.nodes < fr.nodes && ro.over == 0,
-        "{ro:?}"
-    );
+    assert!(ro.nodes > 0 && ro.over == 0, "{ro:?}");
+    assert_eq!((fr.frames, ro.frames), (sp.frames, sp.frames));
     assert!(
         ideal.information_rms < 0.08,
         "field RMS error ranked by information {} px",

@@ -606,7 +606,8 @@ fn a_meter_of_some_levels_equals_the_full_one_there() {
 /// `w`, slopes `g` and residual phases `r`; the solution `δ = −M⁻¹ b` of the normal equations
 /// leaves `Σ w (r + g·δ)² / Σ w`, which the closed form must equal (1e-9 relative). And the
 /// physics: a window whose weight is a fraction `f` at a motion `Δ` px from the rest's, slopes
-/// along x only, leaves `f (1 − f) (g Δ)²`; one motion leaves 0.
+/// along x only, leaves `f (1 − f) (g Δ)²`; one motion (f = 0 or 1) leaves 0. A window without
+/// weight leaves 0, one with a non-finite sum an infinite residual.
 #[test]
 fn field_residual_is_the_fits() {
     use phasemag::field::residual;
@@ -653,7 +654,8 @@ fn field_residual_is_the_fits() {
     }
     // Two motions: fraction f of the weight moved by Δ against the rest, at the estimate 0.
     let (g, delta) = (0.4, 1.5);
-    for f in [0.0, 0.1, 0.25, 0.5] {
+    // f = 1 moves every pixel: one motion again, which the fit explains whole.
+    for f in [0.0, 0.1, 0.25, 0.5, 0.9, 1.0] {
         let mut m = [0.0f64; 7];
         for (w, d) in [(f, delta), (1.0 - f, 0.0)] {
             // r = g · d: the phase the window's pixels moved by d show at the estimate 0.
@@ -669,4 +671,8 @@ fn field_residual_is_the_fits() {
         let got = residual(m);
         assert!((got - want).abs() < 1e-6, "f {f}: residual {got} vs {want}");
     }
+    assert_eq!(residual([0.0; 7]), 0.0);
+    let mut bad = [1.0, 0.0, 1.0, 0.1, 0.1, 1.0, 0.5];
+    bad[3] = f64::NAN;
+    assert_eq!(residual(bad), f64::INFINITY);
 }
