@@ -148,6 +148,10 @@ struct Measured {
     far_rms: f64,
     /// RMS error of the filled field at masked nodes inside the square, px.
     filled_rms: f64,
+    /// RMS error at every top-half-confidence node, the boundary's included, against its own
+    /// pixel's motion, px; and the same with the nodes ranked by information alone.
+    all_rms: f64,
+    information_all_rms: f64,
 }
 
 fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measured {
@@ -193,6 +197,9 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
     let nodes = grid.points();
     // Per node: squared error summed over frames, and whether it is judged (one motion).
     let mut err = vec![0.0f64; nodes.len()];
+    // Every node against the motion of its own pixel in the reference frame (the square's or
+    // none), the boundary's nodes included.
+    let mut err_all = vec![0.0f64; nodes.len()];
     let mut judged = vec![false; nodes.len()];
     let mut far = vec![false; nodes.len()];
     let (mut f2, mut m2) = (0.0f64, 0.0f64);
@@ -229,6 +236,7 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
             } else {
                 None
             };
+            err_all[k] += (u[k][0] - if inside > 0.0 { d } else { 0.0 }).powi(2);
             if let Some(truth) = truth {
                 err[k] += (u[k][0] - truth).powi(2);
                 judged[k] = true;
@@ -247,13 +255,18 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
     let spread = lag.spread();
     // RMS error at the judged nodes in the top half of `score` (all of them, and those beyond
     // the band's reach), and the share of the judged nodes inside the square that are there.
-    let top_half = |score: &[f64]| -> (f64, f64, f64) {
+    let top_half = |score: &[f64]| -> (f64, f64, f64, f64) {
         let mut s: Vec<f64> = score.iter().cloned().filter(|c| *c > 0.0).collect();
         s.sort_by(|a, b| a.total_cmp(b));
         let median = s[s.len() / 2];
         let (mut e2, mut n2, mut x2, mut nx) = (0.0, 0.0, 0.0, 0.0);
         let (mut sq, mut sq_top) = (0.0, 0.0);
+        let (mut a2, mut na) = (0.0, 0.0);
         for (k, &(x, y)) in nodes.iter().enumerate() {
+            if score[k] > 0.0 && score[k] >= median {
+                a2 += err_all[k];
+                na += frames;
+            }
             if !judged[k] || score[k] <= 0.0 {
                 continue;
             }
@@ -275,10 +288,11 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
             (e2 / f64::max(n2, 1.0)).sqrt(),
             (x2 / f64::max(nx, 1.0)).sqrt(),
             sq_top / f64::max(sq, 1.0),
+            (a2 / f64::max(na, 1.0)).sqrt(),
         )
     };
-    let (field_rms, far_rms, square_share) = top_half(&confidence);
-    let (information_rms, _, information_share) = top_half(&information);
+    let (field_rms, far_rms, square_share, all_rms) = top_half(&confidence);
+    let (information_rms, _, information_share, information_all_rms) = top_half(&information);
     // Median motion spread deep inside the square (one motion) and in the background within
     // 48 px outside its edge (beside the motion boundary).
     let median_spread = |keep: &dyn Fn(f64) -> bool| -> f64 {
@@ -310,6 +324,8 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
         summary_frame: lag.spread_summary(None).expect("measured nodes"),
         summary_roi: lag.spread_summary(Some(roi)).expect("nodes in the ROI"),
         filled_rms: (f2 / m2.max(1.0)).sqrt(),
+        all_rms,
+        information_all_rms,
     }
 }
 
@@ -368,16 +384,23 @@ fn lagrangian_on_textured_background_streams_with_butterworth() {
     let alphas = [0.0, 10.0];
     let ideal = run_lagrangian(&sp, &alphas, Temporal::Ideal);
     eprintln!(
-        "textured: field RMS {:.4} px at top-half confidence ({:.0} % of the square's judged nodes there), {:.4} px ranked by information alone ({:.0} %), beyond the band's reach {:.4} px; motion spread inside {:.4} px, beside the boundary {:.4} px; p2p {:?}",
+        "textured: field RMS {:.4} px at top-half confidence ({:.0} % of the square's judged nodes there), {:.4} px ranked by information alone ({:.0} %), beyond the band's reach {:.4} px; every top-half node, the boundary's included, {:.4} px ({:.4} by information); motion spread inside {:.4} px, beside the boundary {:.4} px; p2p {:?}",
         ideal.field_rms,
         100.0 * ideal.square_share,
         ideal.information_rms,
         100.0 * ideal.information_share,
         ideal.far_rms,
+        ideal.all_rms,
+        ideal.information_all_rms,
         ideal.spread_inside,
         ideal.spread_boundary,
         ideal.p2p
     );
+    // Every top-half node, those beside the boundary included, against its own pixel's
+    // motion: 0.264 px (0.344 by information). The background nodes 3-15 px outside the edge
+    // follow the edge's whole motion (error ≈ 0.61 px RMS, the motion's own), and at this
+    // clip's 1.74 px their motion spread (0.06-0.08 px) discounts them too little to leave
+    // the top half; at full size (5.8 px, spread ≈ 0.2 px) they leave it (0.0028 px there).
     // Measured 0.0030 px (83 % of the square's judged nodes in the top half). Ranked by the
     // reference's information alone 0.0238 px (31 %): background windows within about three
     // wavelengths of the square's strong edge follow a part of its motion (the band's filters
@@ -637,17 +660,26 @@ fn lagrangian_field_on_the_full_size_textured_clip() {
     };
     let m = run_lagrangian(&sp, &[0.0], Temporal::Ideal);
     eprintln!(
-        "full-size textured: field RMS {:.4} px at top-half confidence ({:.0} % of the square's judged nodes), {:.4} px by information alone ({:.0} %), beyond the band's reach {:.4} px; motion spread inside {:.4} px, beside the boundary {:.4} px",
+        "full-size textured: field RMS {:.4} px at top-half confidence ({:.0} % of the square's judged nodes), {:.4} px by information alone ({:.0} %), beyond the band's reach {:.4} px; every top-half node, the boundary's included, {:.4} px ({:.4} by information); motion spread inside {:.4} px, beside the boundary {:.4} px",
         m.field_rms,
         100.0 * m.square_share,
         m.information_rms,
         100.0 * m.information_share,
         m.far_rms,
+        m.all_rms,
+        m.information_all_rms,
         m.spread_inside,
         m.spread_boundary
     );
     assert!(m.field_rms < 0.02, "field RMS error {} px", m.field_rms);
     assert!(m.square_share > 0.5, "square share {}", m.square_share);
+    // Every top-half node, the boundary's included, against its own pixel's motion: measured
+    // 0.0028 px (0.463 ranked by information alone).
+    assert!(
+        m.all_rms < 0.02,
+        "field RMS error at every top-half node {} px",
+        m.all_rms
+    );
     assert!(
         m.information_rms < 0.05,
         "field RMS error by information {} px",
