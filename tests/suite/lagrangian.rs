@@ -254,7 +254,8 @@ fn run_lagrangian(sp: &SynthParams, alphas: &[f64], temporal: Temporal) -> Measu
     let information: Vec<f64> = conf.iter().map(|c| c[0]).collect();
     let spread = lag.spread();
     // RMS error at the judged nodes in the top half of `score` (all of them, and those beyond
-    // the band's reach), and the share of the judged nodes inside the square that are there.
+    // the band's reach), the share of the judged nodes inside the square that are there, and
+    // the RMS error at every node in the top half (`err_all`).
     let top_half = |score: &[f64]| -> (f64, f64, f64, f64) {
         let mut s: Vec<f64> = score.iter().cloned().filter(|c| *c > 0.0).collect();
         s.sort_by(|a, b| a.total_cmp(b));
