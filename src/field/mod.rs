@@ -307,8 +307,7 @@ pub fn band_carrier(band: &crate::pyramid::BandFilter) -> [f64; 2] {
 /// the Schur complements (what each component keeps once the other is free), with the phase
 /// solver's ridge.
 pub fn confidence(m: [f64; 3]) -> [f64; 2] {
-    let ridge = crate::track::phase::RIDGE * (m[0] + m[2]);
-    let (a, b, c) = (m[0] + ridge, m[1], m[2] + ridge);
+    let (a, b, c) = crate::track::phase::ridged(m[0], m[1], m[2]);
     if !(a > 0.0 && c > 0.0) {
         return [0.0; 2];
     }
@@ -330,14 +329,9 @@ pub fn residual(m: [f64; 7]) -> f64 {
     if m[5] <= 0.0 {
         return 0.0;
     }
-    let ridge = crate::track::phase::RIDGE * (m[0] + m[2]);
-    let (a, b, c) = (m[0] + ridge, m[1], m[2] + ridge);
-    let det = a * c - b * b;
-    let explained = if det.is_finite() && det > 0.0 {
-        (c * m[3] * m[3] - 2.0 * b * m[3] * m[4] + a * m[4] * m[4]) / det
-    } else {
-        0.0
-    };
+    // bᵀ M⁻¹ b = −δ · b with the solver's update δ = −M⁻¹ b.
+    let explained = crate::track::phase::solve([m[0], m[1], m[2], m[3], m[4]], (0.0, 0.0))
+        .map_or(0.0, |(dx, dy)| -(dx * m[3] + dy * m[4]));
     ((m[6] - explained) / m[5]).max(0.0)
 }
 

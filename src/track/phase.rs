@@ -344,19 +344,23 @@ impl<'g> PhaseTracker<'g> {
 
 /// The normal equations' ridge, as a fraction of their trace: it keeps a direction without
 /// phase structure (a 1-D pattern) at its prior.
-pub(crate) const RIDGE: f64 = 1e-6;
+const RIDGE: f64 = 1e-6;
+
+/// The normal matrix `[m0 m1; m1 m2]` with the ridge on its diagonal, as `(a, b, c)`.
+pub(crate) fn ridged(m0: f64, m1: f64, m2: f64) -> (f64, f64, f64) {
+    let ridge = RIDGE * (m0 + m2);
+    (m0 + ridge, m1, m2 + ridge)
+}
 
 /// Solve `[m0 m1; m1 m2] dd = −[m3; m4]` and add `dd` to `d`; `None` when ill-conditioned.
-pub(crate) fn solve(mut m: [f64; 5], d: (f64, f64)) -> Option<(f64, f64)> {
-    let ridge = RIDGE * (m[0] + m[2]);
-    m[0] += ridge;
-    m[2] += ridge;
-    let det = m[0] * m[2] - m[1] * m[1];
+pub(crate) fn solve(m: [f64; 5], d: (f64, f64)) -> Option<(f64, f64)> {
+    let (a, b, c) = ridged(m[0], m[1], m[2]);
+    let det = a * c - b * b;
     if !(det.is_finite() && det > 0.0) {
         return None;
     }
-    let ddx = -(m[2] * m[3] - m[1] * m[4]) / det;
-    let ddy = -(m[0] * m[4] - m[1] * m[3]) / det;
+    let ddx = -(c * m[3] - b * m[4]) / det;
+    let ddy = -(a * m[4] - b * m[3]) / det;
     Some((d.0 + ddx, d.1 + ddy))
 }
 
