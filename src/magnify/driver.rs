@@ -212,6 +212,7 @@ pub fn magnify_recording(
     job.params.validate()?;
     let fft = FftEngine::with_config(job.engine.fft_config(gpu.class()));
     let mut one_sided_levels = 0;
+    let mut planned = None;
     let device_bytes = match job.params.magnification {
         super::Magnification::Eulerian => {
             let plan = Magnifier::plan(
@@ -234,7 +235,9 @@ pub fn magnify_recording(
                 plan.memory.temporal_state as f64 / 1048576.0
             ));
             one_sided_levels = plan.one_sided_levels;
-            plan.memory.total
+            let total = plan.memory.total;
+            planned = Some(plan);
+            total
         }
         super::Magnification::Lagrangian(spec) => {
             let plan = crate::lagrangian::LagrangianPlan::new(
@@ -320,11 +323,12 @@ pub fn magnify_recording(
             job.range = Some(start..range.end);
             job.warmup = warmup;
         }
-        times = magnify_frames(
+        times = magnify_frames_planned(
             gpu,
             &fft,
             &job,
             info.frames,
+            planned,
             |t| src.read_frame(t),
             |_, _, f| sink.write_frame(&f),
             observer,
@@ -444,6 +448,23 @@ pub fn magnify_frames(
     fft: &FftEngine,
     job: &MagnifyJob,
     frames: usize,
+    read: impl FnMut(usize) -> Result<Frame> + Send,
+    write: impl FnMut(usize, usize, Frame) -> Result<()> + Send,
+    observer: &dyn Observer,
+) -> Result<MagnifyTimes> {
+    magnify_frames_planned(gpu, fft, job, frames, None, read, write, observer)
+}
+
+/// [`magnify_frames`] with the Eulerian plan already made (by [`magnify_recording`], for its
+/// memory message: planning designs the filter bank, ≈ 0.3-0.6 s at 1000×500). It is used
+/// only where it was made for the reference frame's size.
+#[allow(clippy::too_many_arguments)]
+fn magnify_frames_planned(
+    gpu: &Gpu,
+    fft: &FftEngine,
+    job: &MagnifyJob,
+    frames: usize,
+    planned: Option<super::MagnifyPlan>,
     mut read: impl FnMut(usize) -> Result<Frame> + Send,
     mut write: impl FnMut(usize, usize, Frame) -> Result<()> + Send,
     observer: &dyn Observer,
@@ -482,7 +503,10 @@ pub fn magnify_frames(
             gpu, fft, job, frames, &reference, read, write, observer, start,
         );
     }
-    let plan = Magnifier::plan(gpu, fft, h, w, params, frames, &job.engine)?;
+    let plan = match planned {
+        Some(p) if (p.height, p.width) == (h, w) && p.clip_len == frames => p,
+        _ => Magnifier::plan(gpu, fft, h, w, params, frames, &job.engine)?,
+    };
     if plan.ideal_passes.len() > 1 {
         let passes = plan.ideal_passes.len();
         magnify_in_passes(
