@@ -456,8 +456,8 @@ pub fn magnify_frames(
 }
 
 /// [`magnify_frames`] with the Eulerian plan already made (by [`magnify_recording`], for its
-/// memory message: planning designs the filter bank, ≈ 0.3-0.6 s at 1000×500). It is used
-/// only where it was made for the reference frame's size.
+/// memory message: planning designs the filter bank, ≈ 0.55-0.6 s at 1000×500). It is used
+/// only where it was made for the reference frame's size and the clip's length.
 #[allow(clippy::too_many_arguments)]
 fn magnify_frames_planned(
     gpu: &Gpu,
