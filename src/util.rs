@@ -107,6 +107,46 @@ pub fn shard_ranges(frames: usize, tasks: usize) -> Result<Vec<std::ops::Range<u
         .collect())
 }
 
+/// `f(0), …, f(n − 1)` in order, computed side by side on up to one thread per core (the
+/// caller's thread among them; scoped threads, no pool). Where no thread can be started the
+/// caller computes them all. A panic in `f` is resumed on the caller's thread.
+pub fn par_map<T: Send>(n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |t| t.get())
+        .min(n);
+    if threads <= 1 {
+        return (0..n).map(f).collect();
+    }
+    let next = AtomicUsize::new(0);
+    let work = || {
+        let mut got = Vec::new();
+        loop {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            if i >= n {
+                return got;
+            }
+            got.push((i, f(i)));
+        }
+    };
+    let mut out: Vec<Option<T>> = (0..n).map(|_| None).collect();
+    std::thread::scope(|s| {
+        let helpers: Vec<_> = (1..threads)
+            .filter_map(|_| std::thread::Builder::new().spawn_scoped(s, work).ok())
+            .collect();
+        let mut done = work();
+        for h in helpers {
+            done.extend(h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
+        }
+        for (i, v) in done {
+            out[i] = Some(v);
+        }
+    });
+    out.into_iter()
+        .map(|v| v.expect("every index is computed"))
+        .collect()
+}
+
 /// A comma-separated list of values (none when `None`), each parsed.
 pub fn parse_list<T: std::str::FromStr<Err = Error>>(list: Option<&str>) -> Result<Vec<T>> {
     list.map(|l| l.split(',').map(|x| x.trim().parse()).collect())
@@ -140,6 +180,14 @@ pub fn shard_task(
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn par_map_keeps_order_and_every_item() {
+        let v = super::par_map(1000, |i| i * i);
+        assert_eq!(v, (0..1000).map(|i| i * i).collect::<Vec<_>>());
+        assert!(super::par_map(0, |i| i).is_empty());
+        assert_eq!(super::par_map(1, |i| i + 7), vec![7]);
+    }
+
     #[test]
     fn shard_task_takes_the_array_values_and_the_flags_first() {
         let all = super::shard_task(10, None, None, Some(3), None).unwrap();

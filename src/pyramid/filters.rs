@@ -658,18 +658,23 @@ impl<'g> Design<'g> {
         }
     }
 
+    /// The value of band (level, k) at pixel (i, j) of crop `b` whose radial profile value is
+    /// `rv` (`radial[i * b.width + j]` of [`Design::radial_on`]).
+    #[inline]
+    fn band_value(&self, k: usize, b: &Crop, i: usize, j: usize, rv: f64) -> f64 {
+        let idx = b.full_index(i, j, self.width);
+        if rv == 0.0 || idx == self.dc() || self.in_even_edge(b.row0 + i, b.col0 + j) {
+            return 0.0;
+        }
+        rv * angular_half(self.angle[idx], k, self.kk, self.sqrt_c)
+    }
+
     /// Band values of (level, k) over crop `b` of the full grid.
     fn band_on(&self, k: usize, b: &Crop, radial: &[f64]) -> Vec<f64> {
-        let dc = self.dc();
         let mut out = vec![0.0; b.len()];
         for i in 0..b.height {
             for j in 0..b.width {
-                let idx = b.full_index(i, j, self.width);
-                let rv = radial[i * b.width + j];
-                if rv == 0.0 || idx == dc || self.in_even_edge(b.row0 + i, b.col0 + j) {
-                    continue;
-                }
-                out[i * b.width + j] = rv * angular_half(self.angle[idx], k, self.kk, self.sqrt_c);
+                out[i * b.width + j] = self.band_value(k, b, i, j, radial[i * b.width + j]);
             }
         }
         out
@@ -692,7 +697,12 @@ impl<'g> Design<'g> {
         let (dr, dc) = self.radial_box(self.radial.band_outer_radius(level));
         let b = self.raw_box(dr, dc);
         let radial = self.radial_on(level, &b);
-        (0..self.kk).all(|k| self.band_on(k, &b, &radial).iter().any(|&v| v > 0.0))
+        // Each orientation stops at its first non-zero value (the values band_on gives).
+        (0..self.kk).all(|k| {
+            (0..b.height).any(|i| {
+                (0..b.width).any(|j| self.band_value(k, &b, i, j, radial[i * b.width + j]) > 0.0)
+            })
+        })
     }
 }
 
@@ -938,15 +948,29 @@ impl FilterBank {
             filter: recrop(&lowpass_full, &full, &lcrop),
         };
 
-        let mut bands = Vec::with_capacity(levels * kk);
-        for level in 0..levels {
+        // Each level's radial profile on its box, then every band (level, k) on it: both
+        // computed side by side (each value as the serial design computes it).
+        let radials = crate::util::par_map(levels, |level| {
             let (dr, dcol) = d.radial_box(radial.band_outer_radius(level));
             let rb = d.raw_box(dr, dcol);
             let rvals = d.radial_on(level, &rb);
+            (rb, rvals)
+        });
+        let designed = crate::util::par_map(levels * kk, |i| {
+            let (rb, rvals) = &radials[i / kk];
+            let vals = d.band_on(i % kk, rb, rvals);
+            let support = support_extent(&vals, rb, height, width);
+            support.map(|(sr, sc)| {
+                let crop = symmetric_crop(height, width, sr, sc);
+                (crop, recrop(&vals, rb, &crop))
+            })
+        });
+        let mut designed = designed.into_iter();
+        let mut bands = Vec::with_capacity(levels * kk);
+        for level in 0..levels {
             let centre_frequency = radial.peak_radius(level) / 2.0;
             for k in 0..kk {
-                let vals = d.band_on(k, &rb, &rvals);
-                let Some((sr, sc)) = support_extent(&vals, &rb, height, width) else {
+                let Some((crop, filter)) = designed.next().expect("one design per band") else {
                     return Err(Error::param(
                         "depth",
                         format!(
@@ -958,12 +982,11 @@ impl FilterBank {
                         ),
                     ));
                 };
-                let crop = symmetric_crop(height, width, sr, sc);
                 bands.push(BandFilter {
                     level,
                     orientation: k,
                     crop,
-                    filter: recrop(&vals, &rb, &crop),
+                    filter,
                     centre_frequency,
                     orientation_angle: PI * k as f64 / kk as f64,
                     conjugate: false,
