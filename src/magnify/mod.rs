@@ -231,7 +231,8 @@ struct GroupExec {
     /// With a coefficient cache, per frame: the analysis (accumulating and keeping the
     /// coefficients) and the collapse's first transform reading them back.
     cached: Vec<(BoundFft, BoundFft)>,
-    _cache: Vec<GpuBuffer>,
+    /// The coefficient cache's slots, one per frame (8 bytes per coefficient each).
+    cache: Vec<GpuBuffer>,
 }
 
 /// The streaming magnifier for one frame size.
@@ -247,6 +248,9 @@ pub struct Magnifier {
     plain: OnceLock<Vec<BoundFft>>,
     clip_len: usize,
     has_reference: bool,
+    /// The ideal filter's reference frame as given (4 bytes per pixel on the host): analysing
+    /// the same samples again copies its pyramid instead of building it.
+    reference_luma: Vec<f32>,
     analysed: usize,
     pushed: usize,
     denoise: Option<(crate::denoise::BoundDenoiser, GpuBuffer)>,
@@ -534,7 +538,7 @@ impl Magnifier {
                 last,
                 accumulate,
                 cached,
-                _cache: cache,
+                cache,
             }));
         }
         let (height, width) = (plan.height, plan.width);
@@ -559,6 +563,7 @@ impl Magnifier {
             plain: OnceLock::new(),
             clip_len,
             has_reference: false,
+            reference_luma: Vec::new(),
             analysed: 0,
             pushed: 0,
             denoise: None,
@@ -640,6 +645,10 @@ impl Magnifier {
         }
         gpu.submit(&b);
         self.has_reference = true;
+        if self.needs_analysis() {
+            self.reference_luma.clear();
+            self.reference_luma.extend_from_slice(luma);
+        }
         Ok(())
     }
 
@@ -652,6 +661,9 @@ impl Magnifier {
     }
 
     /// Ideal filter, pass 1: accumulate frame `t` (0-based, all `clip_len` frames in any order).
+    /// The reference frame (samples equal, bit for bit, to those given to
+    /// [`Magnifier::set_reference`]) is not built again: it adds nothing to the bins, and its
+    /// coefficients are the reference's.
     pub fn analyse(&mut self, gpu: &Gpu, t: usize, luma: &[f32]) -> Result<()> {
         if !self.needs_analysis() {
             return Ok(());
@@ -665,10 +677,23 @@ impl Magnifier {
                 format!("frame {t} is outside the {}-frame clip", self.clip_len),
             ));
         }
-        self.upload(gpu, luma)?;
-        self.phase.write_bin_twiddles(gpu, t, -1.0);
         let mut b = Batch::new();
-        self.encode_analysis(&mut b, t);
+        let bytes = bytemuck::cast_slice::<f32, u8>;
+        if bytes(luma) == bytes(&self.reference_luma) {
+            // The reference frame itself (the same samples): its phase difference is zero, so
+            // it adds nothing to the bins, and its pyramid is the reference's, copied into the
+            // frame's cache slot instead of built again.
+            for (g, e) in self.active_groups() {
+                if let Some(slot) = e.cache.get(t) {
+                    let r = self.phase.reference(g);
+                    b.copy(r, 0, slot, 0, r.size());
+                }
+            }
+        } else {
+            self.upload(gpu, luma)?;
+            self.phase.write_bin_twiddles(gpu, t, -1.0);
+            self.encode_analysis(&mut b, t);
+        }
         gpu.submit(&b);
         self.analysed += 1;
         Ok(())

@@ -923,3 +923,57 @@ fn magnify_recording_follows_the_engine_config() {
     assert!(forced.one_sided_levels >= 1, "{}", forced.one_sided_levels);
     assert_eq!(forced.frames, sp.frames);
 }
+
+/// Analysing the reference frame again (the same samples) copies its pyramid instead of
+/// building it; the output equals that of building it: the reference frame analysed with one
+/// sample one ulp away (built like any other frame). Global passes with and without the
+/// coefficient cache, and the workgroup execution with it. The clip and parameters are the
+/// ideal physics test's (64×64, octave, 32 frames at 32 fps, band 3-5 Hz), with α 8 and the
+/// reference at frame 3. Tolerance: max |difference| ≤ 1e-5 per pixel (frames ≈ 0.5 ± 0.2;
+/// without the copy the cached frame lacks its bands, an error of order 0.1).
+#[test]
+fn reference_frame_shortcut_equals_its_analysis() {
+    let Some(g) = gpu() else { return };
+    let (h, w, t_len, fs, r) = (64, 64, 32, 32.0, 3);
+    let frames: Vec<Vec<f32>> = moving_clip(h, w, t_len, fs, 4.0, 0.1)
+        .iter()
+        .map(|f| to_f32(f))
+        .collect();
+    let mut nudged = frames[r].clone();
+    nudged[0] = f32::from_bits(nudged[0].to_bits() + 1);
+    let mut p = params(Pyramid::Octave, fs, (3.0, 5.0), 8.0);
+    p.reference = r;
+    for (exec, cache) in [
+        (Execution::Passes, true),
+        (Execution::Passes, false),
+        (Execution::Workgroup, true),
+    ] {
+        let mut e = engine(exec);
+        e.config.no_coefficient_cache = !cache;
+        let run = |shortcut: bool| -> Vec<Vec<f32>> {
+            let mut mag = magnifier(g, &e, h, w, &p, t_len);
+            assert_eq!(mag.magnify_plan().coefficient_cache, cache, "{exec:?}");
+            mag.set_reference(g, &frames[r]).unwrap();
+            for (t, f) in frames.iter().enumerate() {
+                let f = if t == r && !shortcut { &nudged } else { f };
+                mag.analyse(g, t, f).unwrap();
+            }
+            frames
+                .iter()
+                .enumerate()
+                .map(|(t, f)| mag.push(g, t, f).unwrap().remove(0))
+                .collect()
+        };
+        let (built, copied) = (run(false), run(true));
+        let worst = built
+            .iter()
+            .flatten()
+            .zip(copied.iter().flatten())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst <= 1e-5,
+            "{exec:?}, cache {cache}: the copied reference moved a pixel by {worst:.3e}"
+        );
+    }
+}
