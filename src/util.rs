@@ -1,4 +1,5 @@
-//! Small helpers shared by commands: atomic file writes, CSV parsing.
+//! Small helpers shared by commands: atomic file writes, CSV parsing, shard ranges, and an
+//! ordered parallel map (`par_map`).
 
 use std::io::Write;
 use std::path::Path;
