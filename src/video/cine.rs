@@ -7,7 +7,7 @@
 //!   `Compression` u16 @4 (0 = uncompressed), `Version` u16 @6 (1), `ImageCount` u32 @20,
 //!   `OffImageHeader` u32 @24, `OffSetup` u32 @28, `OffImageOffsets` u32 @32.
 //! * `BITMAPINFOHEADER` at `OffImageHeader` (40 bytes): `biWidth` i32 @4, `biHeight` i32 @8
-//!   (positive: rows stored bottom-up, as in a Windows DIB; negative: top-down), `biPlanes` u16
+//!   (its sign gives the row order of unpacked frames only; see "Row order" below), `biPlanes` u16
 //!   @12, `biBitCount` u16 @14 (8 or 16), `biCompression` u32 @16 (0 = `BI_RGB`,
 //!   256 = `BI_PACKED`: 10-bit packed, 1024 = `BI_PACKED_12L`: 12-bit packed), `biSizeImage`
 //!   u32 @20.
@@ -30,6 +30,16 @@
 //! Samples are normalised by the storage maximum: 8-bit `/255`, 16-bit `/65535` (also when
 //! `RealBPP` is 12 or 14), packed 12-bit `/4095`, packed 10-bit `table[code] / 4095` (no
 //! black/white-level stretch: the table's own range, 2..4095, is kept).
+//!
+//! **Row order.** Unpacked 8- and 16-bit frames (`BI_RGB`) follow the Windows DIB rule: rows are
+//! stored bottom-up when `biHeight` is positive (what Phantom cameras write) and top-down when it
+//! is negative. Packed 10- and 12-bit frames (`BI_PACKED`, `BI_PACKED_12L`) are stored top-down
+//! whatever `biHeight`'s sign, and are never flipped. Three independent readers agree:
+//! pims' `Cine` flips every frame and flips packed ones back, pycine's `create_raw_array` flips
+//! unpacked frames only, and `cine-handler` (the reader pyidi uses) never flips packed frames. A
+//! real camera file shows it: the packed 10-bit frame of pycine's `testfiles/chart1.cine`
+//! (2048×1080, `biHeight` +1080) is a colour checker whose grey row, white to black left to
+//! right, comes last in stored order: upright as stored.
 
 use std::path::{Path, PathBuf};
 
@@ -71,7 +81,8 @@ pub struct CineHeader {
     pub width: usize,
     /// Frame height in pixels.
     pub height: usize,
-    /// `true` when rows are stored bottom-up (`biHeight > 0`).
+    /// `true` when rows are stored bottom-up: an unpacked (8- or 16-bit) frame with
+    /// `biHeight > 0`. Packed frames are always stored top-down (the module's "Row order").
     pub bottom_up: bool,
     /// Storage bits per sample: 8, 16, or 10 / 12 for packed frames.
     pub storage_bits: u32,
@@ -188,7 +199,6 @@ fn parse_cine_header_in(
     }
     let width = bi_width as usize;
     let height = bi_height.unsigned_abs() as usize;
-    let bottom_up = bi_height > 0;
 
     // SETUP
     if off_setup
@@ -248,6 +258,8 @@ fn parse_cine_header_in(
             )))
         }
     };
+    // Only unpacked frames follow biHeight's sign (the module's "Row order").
+    let bottom_up = bi_height > 0 && bi_compression == 0;
     let samples = limits.check(path, width, height, 1)?;
     let frame_bytes = super::mapped::frame_bytes(samples, storage_bits).ok_or_else(|| {
         bad(format!(
@@ -426,10 +438,8 @@ impl super::FrameSource for CineSource {
         })?;
         let mut data = vec![0f32; w * h];
         if bits == 10 || bits == 12 {
+            // Packed frames are stored top-down (`bottom_up` is never set for them).
             decode_samples(raw, bits, &mut data);
-            if self.header.bottom_up {
-                flip_rows(&mut data, w);
-            }
         } else {
             let row = w * (bits as usize / 8);
             for (y, src) in raw.chunks_exact(row).enumerate().take(h) {
@@ -438,14 +448,5 @@ impl super::FrameSource for CineSource {
             }
         }
         Ok(Frame::grey(w, h, data))
-    }
-}
-
-/// Reverse the row order of a `w`-wide grey image in place.
-fn flip_rows(data: &mut [f32], w: usize) {
-    let h = data.len() / w.max(1);
-    for y in 0..h / 2 {
-        let (top, bottom) = data.split_at_mut((h - 1 - y) * w);
-        top[y * w..(y + 1) * w].swap_with_slice(&mut bottom[..w]);
     }
 }

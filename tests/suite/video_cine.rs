@@ -1,5 +1,6 @@
 //! Phantom .cine: files written here in the documented layout read back exactly (annotations,
-//! bottom-up rows, 8/16-bit and packed 12-bit), and bad files are refused.
+//! bottom-up rows of unpacked frames, top-down packed frames, 8/16-bit and packed 10/12-bit), and
+//! bad files are refused.
 
 use std::path::Path;
 
@@ -16,6 +17,8 @@ struct CineSpec<'a> {
     /// 8, 16, 12 (packed, `BI_PACKED_12L`) or 10 (packed codes, `BI_PACKED`).
     bits: u32,
     real_bpp: u32,
+    /// `biHeight > 0`: unpacked (8/16-bit) rows are then stored bottom-up; packed (10/12-bit)
+    /// rows are stored top-down whatever the sign (the reader's "Row order").
     bottom_up: bool,
     annotations: &'a [Vec<u8>],
     fps: u32,
@@ -83,7 +86,7 @@ fn write_cine(path: &Path, s: &CineSpec) -> Vec<u64> {
         out.extend(((ann.len() + 8) as u32).to_le_bytes());
         out.extend(ann);
         out.extend((frame_bytes as u32).to_le_bytes());
-        let rows: Vec<&[u16]> = if s.bottom_up {
+        let rows: Vec<&[u16]> = if s.bottom_up && matches!(s.bits, 8 | 16) {
             f.chunks(s.width).rev().collect()
         } else {
             f.chunks(s.width).collect()
@@ -155,7 +158,11 @@ fn check_round_trip(bits: u32, real_bpp: u32, bottom_up: bool) {
     assert_eq!((info.storage_bits, info.effective_bits), (bits, real_bpp));
     assert_eq!(info.fps, Some(7000.0));
     assert_eq!(info.camera.as_deref(), Some("Phantom v2640"));
-    assert_eq!(src.header().bottom_up, bottom_up);
+    assert_eq!(
+        src.header().bottom_up,
+        bottom_up && matches!(bits, 8 | 16),
+        "only unpacked rows are stored bottom-up"
+    );
     let scale = match bits {
         8 => 255.0,
         12 => 4095.0,
@@ -206,6 +213,77 @@ fn cine_packed_12_bit_bottom_up() {
 #[test]
 fn cine_packed_12_bit_top_down() {
     check_round_trip(12, 12, false);
+}
+
+/// The row order of each layout from bytes laid out by hand (not by `write_cine`): a 2×2 frame
+/// whose stored rows are [a, b] then [c, d]. Unpacked frames with `biHeight` +2 are bottom-up
+/// (the top row is the second stored), with −2 top-down; packed 10- and 12-bit frames are
+/// top-down for either sign, as pims, pycine and cine-handler read them.
+#[test]
+fn cine_row_order_of_each_layout_from_hand_laid_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("o.cine");
+    // (bits, stored samples a b c d, their bytes).
+    let layouts: [(u32, [u16; 4], Vec<u8>); 4] = [
+        (8, [10, 20, 30, 40], vec![10, 20, 30, 40]),
+        (
+            16,
+            [1000, 2000, 3000, 4000],
+            [1000u16, 2000, 3000, 4000]
+                .iter()
+                .flat_map(|v| v.to_le_bytes())
+                .collect(),
+        ),
+        // 0x123 0x456 | 0x789 0xABC: two pixels in three bytes, big-endian bit stream.
+        (
+            12,
+            [0x123, 0x456, 0x789, 0xABC],
+            vec![0x12, 0x34, 0x56, 0x78, 0x9A, 0xBC],
+        ),
+        // Codes 1, 2, 3, 4 in five bytes: 0000000001 0000000010 0000000011 0000000100.
+        (10, [1, 2, 3, 4], vec![0x00, 0x40, 0x20, 0x0C, 0x04]),
+    ];
+    for (bits, stored, bytes) in &layouts {
+        for bottom_up in [true, false] {
+            // Lay the frame out with a zero frame, then put the hand-made bytes in its place.
+            let zeros = vec![vec![0u16; 4]];
+            let offs = write_cine(
+                &path,
+                &CineSpec {
+                    width: 2,
+                    height: 2,
+                    frames: &zeros,
+                    bits: *bits,
+                    real_bpp: if *bits == 10 { 10 } else { *bits },
+                    bottom_up,
+                    annotations: &[vec![]],
+                    fps: 100,
+                },
+            );
+            let mut file = std::fs::read(&path).unwrap();
+            let pix = offs[0] as usize + 8;
+            file[pix..pix + bytes.len()].copy_from_slice(bytes);
+            std::fs::write(&path, &file).unwrap();
+            let f = open(&path, &Limits::default())
+                .unwrap()
+                .read_frame(0)
+                .unwrap();
+            let value = |v: u16| match bits {
+                8 => v as f32 / 255.0,
+                16 => v as f32 / 65535.0,
+                12 => v as f32 / 4095.0,
+                _ => phasemag::video::phantom_lut::LIN_LUT_10_TO_12[v as usize] as f32 / 4095.0,
+            };
+            let [a, b, c, d] = stored.map(value);
+            let flipped = bottom_up && matches!(bits, 8 | 16);
+            let want = if flipped {
+                vec![c, d, a, b]
+            } else {
+                vec![a, b, c, d]
+            };
+            assert_eq!(f.data, want, "{bits}-bit, biHeight positive: {bottom_up}");
+        }
+    }
 }
 
 fn small_valid(dir: &Path) -> (std::path::PathBuf, Vec<u64>) {
