@@ -7,7 +7,8 @@
 //! * [`Error::Io`]: the operating system refused a read or write.
 //! * [`Error::Tool`]: an external program we rely on (ffmpeg) is missing or failed.
 //!
-//! Every message is one line that says what is wrong and, where we can, what to do.
+//! Every message is one line that says what is wrong and, where we can, what to do; [`chain_line`]
+//! joins an error's causes onto it, each once.
 
 use std::path::{Path, PathBuf};
 
@@ -74,7 +75,30 @@ pub enum Error {
     Unsupported(String),
 }
 
+/// `e`'s message and its causes on one line, joined with `: `, each cause once: a cause whose
+/// text the line already ends with (an error that prints its source itself, as [`Error::Io`]
+/// does) is dropped. What the CLI prints after `error: `, the Python exceptions and the studio's
+/// 4xx bodies carry.
+pub fn chain_line(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut line = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let text = c.to_string();
+        if !line.ends_with(&text) {
+            line.push_str(": ");
+            line.push_str(&text);
+        }
+        cause = c.source();
+    }
+    line
+}
+
 impl Error {
+    /// This error and its causes on one line ([`chain_line`]).
+    pub fn line(&self) -> String {
+        chain_line(self)
+    }
+
     /// Bad input at `path`.
     pub fn input(path: impl AsRef<Path>, reason: impl Into<String>) -> Self {
         Error::Input {

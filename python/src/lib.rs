@@ -32,7 +32,7 @@ fn gpu() -> PyResult<&'static Gpu> {
 /// `ValueError`, files → `OSError`, the GPU → `RuntimeError`, an interrupt →
 /// `KeyboardInterrupt`.
 fn py_err(e: Error) -> PyErr {
-    let msg = e.to_string();
+    let msg = e.line();
     match e {
         Error::Param { .. } | Error::Unsupported(_) => PyValueError::new_err(msg),
         Error::Input { .. } | Error::Io { .. } | Error::NoSpace { .. } | Error::Tool { .. } => {

@@ -371,3 +371,72 @@ fn colour_input_magnifies_luma_and_keeps_chroma() {
         assert!(d < 2e-3, "frame {t}: chroma changed by {d}");
     }
 }
+
+/// Issue 38.2: an error's cause is printed once. The exact lines for a missing file, a folder
+/// given where a file is expected, and (not as root, who reads anything) an unreadable file.
+#[test]
+fn error_lines_print_each_cause_once() {
+    let stderr = |args: &[&str]| {
+        let out = pm().args(args).output().unwrap();
+        assert!(!out.status.success(), "{args:?} should fail");
+        String::from_utf8_lossy(&out.stderr).trim_end().to_string()
+    };
+    assert_eq!(
+        stderr(&[
+            "magnify",
+            "/nonexistent.mraw",
+            "-o",
+            "x",
+            "--alpha",
+            "5",
+            "--band",
+            "1,2"
+        ]),
+        "error: /nonexistent.mraw: No such file or directory (os error 2)"
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().to_str().unwrap();
+    let csv = tmp.path().join("t.csv");
+    assert_eq!(
+        stderr(&["compare", dir, "--reference", csv.to_str().unwrap()]),
+        format!("error: {dir}: Is a directory (os error 21)")
+    );
+    let locked = tmp.path().join("locked.cine");
+    std::fs::write(&locked, b"CI").unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&locked, std::fs::Permissions::from_mode(0o000)).unwrap();
+    if std::fs::read(&locked).is_ok() {
+        eprintln!("SKIPPED: the permission case: this user reads a mode-000 file (root)");
+        return;
+    }
+    assert_eq!(
+        stderr(&["probe", locked.to_str().unwrap()]),
+        format!(
+            "error: {}: Permission denied (os error 13)",
+            locked.display()
+        )
+    );
+}
+
+#[test]
+fn chain_line_drops_a_cause_its_parent_already_ends_with() {
+    let e = phasemag::Error::io("/a", std::io::Error::from_raw_os_error(2));
+    assert_eq!(e.line(), "/a: No such file or directory (os error 2)");
+    #[derive(Debug)]
+    struct Outer(std::io::Error);
+    impl std::fmt::Display for Outer {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str("reading the header")
+        }
+    }
+    impl std::error::Error for Outer {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.0)
+        }
+    }
+    let o = Outer(std::io::Error::other("short read"));
+    assert_eq!(
+        phasemag::error::chain_line(&o),
+        "reading the header: short read"
+    );
+}
