@@ -96,8 +96,58 @@ pub enum Style {
     Dashed,
 }
 
-/// One data series of a [`line_plot`]. Its colour is picked from a
-/// colour-blind-friendly palette by its index in the slice passed to the plot.
+/// A marker drawn at each point of a [`Series`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Marker {
+    /// No marker.
+    None,
+    /// A filled circle.
+    Circle,
+    /// A filled square.
+    Square,
+    /// A filled triangle, point up.
+    Triangle,
+    /// A filled diamond.
+    Diamond,
+}
+
+/// The line through the points of a [`Series`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Line {
+    /// No line (markers only).
+    None,
+    /// A solid line.
+    Solid,
+    /// Long dashes.
+    Dashed,
+    /// Short dots.
+    Dotted,
+}
+
+/// How one series is drawn: colour, marker and line. Within one figure every series' look is
+/// different ([`looks`]), so each can be told apart in the legend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Look {
+    /// sRGB colour.
+    pub colour: [u8; 3],
+    /// The marker at each point.
+    pub marker: Marker,
+    /// The line through the points.
+    pub line: Line,
+}
+
+/// The palette's colours in order ([`PALETTE`]), for callers that colour by category.
+pub fn palette(i: usize) -> [u8; 3] {
+    let c = PALETTE[i % PALETTE.len()];
+    [c.0, c.1, c.2]
+}
+
+/// Black, for reference curves (the expected motion, "faithful").
+pub const REFERENCE_COLOUR: [u8; 3] = [0, 0, 0];
+
+/// One data series of a [`line_plot`]. Unless it is given a [`Look`], its colour is picked from
+/// a colour-blind-friendly palette by its index in the slice passed to the plot, and its
+/// marker and line from its [`Style`].
 #[derive(Debug, Clone)]
 pub struct Series {
     /// Legend entry (the legend is shown when there is more than one series).
@@ -107,8 +157,11 @@ pub struct Series {
     /// Ordinates; NaN / infinite values (in `x` or `y`) are skipped and break
     /// the line.
     pub y: Vec<f64>,
-    /// How to draw the series.
+    /// How to draw the series when `look` is not given.
     pub style: Style,
+    /// Colour, marker and line chosen by the caller (e.g. colour by tracker, marker by
+    /// enhancement); `None` takes the defaults above.
+    pub look: Option<Look>,
 }
 
 impl Series {
@@ -119,7 +172,64 @@ impl Series {
             x,
             y,
             style,
+            look: None,
         }
+    }
+
+    /// The same series drawn with `look`.
+    pub fn with_look(self, look: Look) -> Self {
+        Self {
+            look: Some(look),
+            ..self
+        }
+    }
+}
+
+/// The look each of `series` is drawn with, in order: its own [`Look`], or the palette colour of
+/// its index with its [`Style`]'s marker and line (past the palette's length the marker changes,
+/// so defaults never repeat). A figure whose looks repeat is refused by [`line_plot`].
+pub fn looks(series: &[Series]) -> Vec<Look> {
+    series
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            s.look.unwrap_or_else(|| {
+                let (mut marker, line) = match s.style {
+                    Style::Line => (Marker::None, Line::Solid),
+                    Style::Points => (Marker::Circle, Line::None),
+                    Style::LinePoints => (Marker::Circle, Line::Solid),
+                    Style::Dashed => (Marker::None, Line::Dashed),
+                };
+                let round = i / PALETTE.len();
+                if round > 0 {
+                    marker = [Marker::Square, Marker::Triangle, Marker::Diamond][(round - 1) % 3];
+                }
+                Look {
+                    colour: palette(i),
+                    marker,
+                    line,
+                }
+            })
+        })
+        .collect()
+}
+
+/// The outline of `marker` about (0, 0), in pixels (empty for [`Marker::None`]).
+fn marker_shape(marker: Marker) -> Vec<(i32, i32)> {
+    match marker {
+        Marker::None => vec![],
+        Marker::Circle => (0..12)
+            .map(|k| {
+                let t = k as f64 * std::f64::consts::TAU / 12.0;
+                (
+                    (4.5 * t.cos()).round() as i32,
+                    (4.5 * t.sin()).round() as i32,
+                )
+            })
+            .collect(),
+        Marker::Square => vec![(-4, -4), (4, -4), (4, 4), (-4, 4)],
+        Marker::Triangle => vec![(0, -6), (5, 4), (-5, 4)],
+        Marker::Diamond => vec![(0, -6), (5, 0), (0, 6), (-5, 0)],
     }
 }
 
@@ -482,6 +592,15 @@ pub fn line_plot_headroom(
             ));
         }
     }
+    let all_looks = looks(series);
+    for (i, a) in all_looks.iter().enumerate() {
+        if let Some(j) = all_looks[..i].iter().position(|b| b == a) {
+            return Err(format!(
+                "plots: series '{}' and '{}' would be drawn alike ({a:?})",
+                series[j].name, series[i].name
+            ));
+        }
+    }
     let runs: Vec<_> = series.iter().map(finite_runs).collect();
     let pts = || runs.iter().flatten().flatten();
     if pts().next().is_none() {
@@ -538,60 +657,66 @@ pub fn line_plot_headroom(
             .map_err(perr)?;
 
         let with_legend = series.len() > 1;
-        for (i, (s, sruns)) in series.iter().zip(&runs).enumerate() {
-            let color = PALETTE[i % PALETTE.len()];
+        for ((s, sruns), look) in series.iter().zip(&runs).zip(&all_looks) {
+            let [r, g, b] = look.colour;
+            let color = RGBColor(r, g, b);
             let line = color.stroke_width(2);
+            let shape = marker_shape(look.marker);
             let mut labelled = !with_legend;
             for run in sruns {
                 let pts = run.iter().copied();
-                let anno = match s.style {
-                    Style::Line => chart
-                        .draw_series(LineSeries::new(pts, line))
-                        .map_err(perr)?,
-                    Style::Dashed => chart
-                        .draw_series(DashedLineSeries::new(pts, 12, 8, line))
-                        .map_err(perr)?,
-                    Style::Points => chart
-                        .draw_series(pts.map(|p| Circle::new(p, 4, color.filled())))
-                        .map_err(perr)?,
-                    Style::LinePoints => {
+                let drawn = match look.line {
+                    Line::None => None,
+                    Line::Solid => Some(
                         chart
                             .draw_series(LineSeries::new(pts.clone(), line))
-                            .map_err(perr)?;
+                            .map_err(perr)?,
+                    ),
+                    Line::Dashed => Some(
                         chart
-                            .draw_series(pts.map(|p| Circle::new(p, 4, color.filled())))
-                            .map_err(perr)?
-                    }
+                            .draw_series(DashedLineSeries::new(pts.clone(), 12, 8, line))
+                            .map_err(perr)?,
+                    ),
+                    Line::Dotted => Some(
+                        chart
+                            .draw_series(DashedLineSeries::new(pts.clone(), 3, 5, line))
+                            .map_err(perr)?,
+                    ),
                 };
+                let anno = if shape.is_empty() {
+                    drawn
+                } else {
+                    let marks = pts
+                        .map(|p| EmptyElement::at(p) + Polygon::new(shape.clone(), color.filled()));
+                    Some(chart.draw_series(marks).map_err(perr)?)
+                };
+                let Some(anno) = anno else { continue };
                 if labelled {
                     continue;
                 }
                 labelled = true;
-                let anno = anno.label(s.name.clone());
-                match s.style {
-                    Style::Line => {
-                        anno.legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 28, y)], line)
-                        });
-                    }
-                    Style::Dashed => {
-                        anno.legend(move |(x, y)| {
-                            EmptyElement::at((x, y))
-                                + PathElement::new(vec![(0, 0), (10, 0)], line)
-                                + PathElement::new(vec![(16, 0), (28, 0)], line)
-                        });
-                    }
-                    Style::Points => {
-                        anno.legend(move |(x, y)| Circle::new((x + 14, y), 4, color.filled()));
-                    }
-                    Style::LinePoints => {
-                        anno.legend(move |(x, y)| {
-                            EmptyElement::at((x, y))
-                                + PathElement::new(vec![(0, 0), (28, 0)], line)
-                                + Circle::new((14, 0), 4, color.filled())
-                        });
-                    }
-                }
+                let (kind, shape) = (look.line, shape.clone());
+                anno.label(s.name.clone()).legend(move |(x, y)| {
+                    // Up to four dashes of the line's pattern, unused ones empty.
+                    let dashes: &[(i32, i32)] = match kind {
+                        Line::None => &[],
+                        Line::Solid => &[(0, 28)],
+                        Line::Dashed => &[(0, 10), (16, 28)],
+                        Line::Dotted => &[(0, 3), (8, 11), (16, 19), (24, 27)],
+                    };
+                    let dash = |k: usize| {
+                        let pts = dashes.get(k).map_or(vec![], |&(a, b)| vec![(a, 0), (b, 0)]);
+                        PathElement::new(pts, line)
+                    };
+                    let mark: Vec<(i32, i32)> =
+                        shape.iter().map(|&(dx, dy)| (dx + 14, dy)).collect();
+                    EmptyElement::at((x, y))
+                        + Polygon::new(mark, color.filled())
+                        + dash(0)
+                        + dash(1)
+                        + dash(2)
+                        + dash(3)
+                });
             }
         }
 

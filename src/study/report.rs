@@ -5,8 +5,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::plots::{self, Series, Style};
-use super::sweep::SweepResult;
+use super::plots::{self, Line, Look, Marker, Series, Style};
+use super::sweep::{SweepResult, SweepRow};
 use crate::error::{Error, Result};
 use crate::metrics;
 use crate::util::write_atomic;
@@ -23,12 +23,98 @@ fn plot_err(path: &Path, e: String) -> Error {
     Error::io(path, std::io::Error::other(e))
 }
 
-/// Line style by enhancement, so series stay apart when the palette's colours repeat.
-fn style_of(denoise: &str) -> Style {
+/// A tracker's colour, the same in every figure of a report.
+pub fn tracker_colour(tracker: &str) -> [u8; 3] {
+    plots::palette(match tracker {
+        "centroid" => 0,
+        "klt" => 1,
+        "phase" => 2,
+        "centroid-weighted" => 5,
+        _ => 3,
+    })
+}
+
+/// An enhancement's marker and line, the same in every figure of a report.
+pub fn enhancement_mark(denoise: &str) -> (Marker, Line) {
     match denoise {
-        "none" => Style::LinePoints,
-        "wiener" => Style::Line,
-        _ => Style::Points,
+        "none" => (Marker::Circle, Line::Solid),
+        "wiener" => (Marker::Square, Line::Dashed),
+        "tvd" => (Marker::Triangle, Line::Dotted),
+        _ => (Marker::Diamond, Line::Solid),
+    }
+}
+
+/// The look of a (denoise, tracker) series: colour by tracker, marker and line by enhancement.
+pub fn look_of(denoise: &str, tracker: &str) -> Look {
+    let (marker, line) = enhancement_mark(denoise);
+    Look {
+        colour: tracker_colour(tracker),
+        marker,
+        line,
+    }
+}
+
+/// Reference curves (the expected motion, "faithful"): black, dashed, no marker.
+pub const REFERENCE_LOOK: Look = Look {
+    colour: plots::REFERENCE_COLOUR,
+    marker: Marker::None,
+    line: Line::Dashed,
+};
+
+/// The (denoise, tracker) pairs of `rows`, sorted.
+fn combos(rows: &[SweepRow]) -> Vec<(String, String)> {
+    let mut c: Vec<(String, String)> = rows
+        .iter()
+        .map(|x| (x.denoise.clone(), x.tracker.clone()))
+        .collect();
+    c.sort();
+    c.dedup();
+    c
+}
+
+/// The series of a figure against α: one per (denoise, tracker) of `rows` with `f` of each row,
+/// after the expected motion (Eq. 21) when `with_theory`. What `p2p_vs_alpha.png`,
+/// `error_vs_alpha.png` and `trac_vs_alpha.png` draw.
+pub fn alpha_series(
+    rows: &[SweepRow],
+    f: &dyn Fn(&SweepRow) -> f64,
+    with_theory: bool,
+) -> Vec<Series> {
+    let combos = combos(rows);
+    let by = |d: &str, t: &str, f: &dyn Fn(&SweepRow) -> f64| -> (Vec<f64>, Vec<f64>) {
+        rows.iter()
+            .filter(|x| x.denoise == d && x.tracker == t)
+            .map(|x| (x.alpha, f(x)))
+            .unzip()
+    };
+    let mut series = Vec::new();
+    if let (true, Some((d, t))) = (with_theory, combos.first()) {
+        let (x, y) = by(d, t, &|x| x.expected_px);
+        series
+            .push(Series::new("expected (Eq. 21)", x, y, Style::Dashed).with_look(REFERENCE_LOOK));
+    }
+    for (d, t) in &combos {
+        let (x, y) = by(d, t, f);
+        series
+            .push(Series::new(series_key(d, t), x, y, Style::LinePoints).with_look(look_of(d, t)));
+    }
+    series
+}
+
+/// The look of series `k` of a per-variant figure for `tracker`: colour by tracker, marker and
+/// line by variant (unique for up to twelve variants).
+fn variant_look(k: usize, tracker: &str) -> Look {
+    const MARKS: [Marker; 4] = [
+        Marker::Circle,
+        Marker::Square,
+        Marker::Triangle,
+        Marker::Diamond,
+    ];
+    const LINES: [Line; 3] = [Line::Solid, Line::Dashed, Line::Dotted];
+    Look {
+        colour: tracker_colour(tracker),
+        marker: MARKS[k % 4],
+        line: LINES[(k / 4) % 3],
     }
 }
 
@@ -219,8 +305,9 @@ pub fn write_report(
             r.alphas.clone(),
             vec![1.0; r.alphas.len()],
             Style::Dashed,
-        )];
-        for v in &r.fidelity {
+        )
+        .with_look(REFERENCE_LOOK)];
+        for (k, v) in r.fidelity.iter().enumerate() {
             for t in &trackers {
                 let (x, y): (Vec<f64>, Vec<f64>) = v
                     .rows
@@ -229,12 +316,10 @@ pub fn write_report(
                     .map(|x| (x.alpha, x.p2p_px / x.expected_px))
                     .unzip();
                 if !x.is_empty() {
-                    series.push(Series::new(
-                        format!("{}, {t}", v.label),
-                        x,
-                        y,
-                        Style::LinePoints,
-                    ));
+                    series.push(
+                        Series::new(format!("{}, {t}", v.label), x, y, Style::LinePoints)
+                            .with_look(variant_look(k, t)),
+                    );
                 }
             }
         }
@@ -250,48 +335,22 @@ pub fn write_report(
         files.written.push("fidelity.png".into());
     }
     // Plots.
-    let combos: Vec<(String, String)> = {
-        let mut c: Vec<(String, String)> = r
-            .rows
+    let combos = combos(&r.rows);
+    let by = |d: &str, t: &str, f: &dyn Fn(&SweepRow) -> f64| -> (Vec<f64>, Vec<f64>) {
+        r.rows
             .iter()
-            .map(|x| (x.denoise.clone(), x.tracker.clone()))
-            .collect();
-        c.dedup();
-        c.sort();
-        c.dedup();
-        c
+            .filter(|x| x.denoise == d && x.tracker == t)
+            .map(|x| (x.alpha, f(x)))
+            .unzip()
     };
-    let by =
-        |d: &str, t: &str, f: &dyn Fn(&super::sweep::SweepRow) -> f64| -> (Vec<f64>, Vec<f64>) {
-            r.rows
-                .iter()
-                .filter(|x| x.denoise == d && x.tracker == t)
-                .map(|x| (x.alpha, f(x)))
-                .unzip()
-        };
-    let theory = {
-        let (x, y): (Vec<f64>, Vec<f64>) = r
-            .rows
-            .iter()
-            .filter(|x| x.denoise == combos[0].0 && x.tracker == combos[0].1)
-            .map(|x| (x.alpha, x.expected_px))
-            .unzip();
-        Series::new("expected (Eq. 21)", x, y, Style::Dashed)
-    };
+    let theory = alpha_series(&r.rows, &|x| x.expected_px, true).swap_remove(0);
     let mut plot = |name: &str,
                     title: &str,
                     y: &str,
-                    f: &dyn Fn(&super::sweep::SweepRow) -> f64,
+                    f: &dyn Fn(&SweepRow) -> f64,
                     with_theory: bool|
      -> Result<()> {
-        let mut series = Vec::new();
-        if with_theory {
-            series.push(theory.clone());
-        }
-        for (d, t) in &combos {
-            let (x, yv) = by(d, t, f);
-            series.push(Series::new(series_key(d, t), x, yv, style_of(d)));
-        }
+        let series = alpha_series(&r.rows, f, with_theory);
         let path = dir.join(name);
         plots::line_plot(&path, title, "magnification factor α", y, &series)
             .map_err(|e| plot_err(&path, e))?;
@@ -340,13 +399,13 @@ pub fn write_report(
                 .zip(&expected)
                 .map(|(v, e)| (v - e).abs())
                 .collect();
-            scaled.push(Series::new(
-                series_key(d, t),
-                x.clone(),
-                sc,
-                Style::LinePoints,
-            ));
-            abs_err.push(Series::new(series_key(d, t), x, err, Style::LinePoints));
+            scaled.push(
+                Series::new(series_key(d, t), x.clone(), sc, Style::LinePoints)
+                    .with_look(look_of(d, t)),
+            );
+            abs_err.push(
+                Series::new(series_key(d, t), x, err, Style::LinePoints).with_look(look_of(d, t)),
+            );
         }
         let p1 = dir.join("scaled_vs_alpha.png");
         plots::line_plot(
@@ -403,15 +462,17 @@ pub fn write_report(
             t.clone(),
             r.truth.iter().map(|v| (1.0 + all_alphas[a]) * v).collect(),
             Style::Dashed,
-        )];
+        )
+        .with_look(REFERENCE_LOOK)];
         for (ai, d, tr, h) in &r.histories {
             if *ai == a && d == "none" {
-                series.push(Series::new(
-                    tr.to_string(),
-                    t.clone(),
-                    h.clone(),
-                    Style::Line,
-                ));
+                let look = Look {
+                    marker: Marker::None,
+                    ..look_of(d, tr)
+                };
+                series.push(
+                    Series::new(tr.to_string(), t.clone(), h.clone(), Style::Line).with_look(look),
+                );
             }
         }
         let path = dir.join("history_alpha_half_max.png");
@@ -622,41 +683,8 @@ fn report_markdown(r: &SweepResult, notes: &[String], delta_e: &[(f64, f64)]) ->
             f.psi_self - f.psi
         );
     }
-    if !r.fidelity.is_empty() {
-        m.push_str(&fidelity_markdown(r));
-    }
-    let _ = writeln!(m, "\n## Findings (generated from the numbers above)\n");
-    let _ = writeln!(m, "{}\n", findings(r));
-    if !r.failures.is_empty() {
-        let _ = writeln!(m, "Trackers that could not run:\n");
-        for f in &r.failures {
-            let _ = writeln!(m, "- {f}");
-        }
-        m.push('\n');
-    }
-    let _ = writeln!(m, "## Per-α results\n");
-    let _ = writeln!(
-        m,
-        "| α | denoise | tracker | p2p (px) | expected (px) | error (%) | TRAC |"
-    );
-    let _ = writeln!(m, "|---|---|---|---|---|---|---|");
-    for x in &r.rows {
-        let _ = writeln!(
-            m,
-            "| {} | {} | {} | {:.3} | {:.3} | {:.2} | {:.4} |",
-            x.alpha, x.denoise, x.tracker, x.p2p_px, x.expected_px, x.error_pct, x.trac
-        );
-    }
-    let _ = writeln!(
-        m,
-        "\nΔE of the slice power spectra against α = 0 (Fig. 8): {}\n",
-        delta_e
-            .iter()
-            .map(|(a, e)| format!("α = {a}: {e:.3}"))
-            .collect::<Vec<_>>()
-            .join(", ")
-    );
-    let _ = writeln!(m, "## Figures\n");
+
+    let _ = writeln!(m, "\n## Figures\n");
     for (f, cap) in [
         (
             "p2p_vs_alpha.png",
@@ -683,6 +711,46 @@ fn report_markdown(r: &SweepResult, notes: &[String], delta_e: &[(f64, f64)]) ->
     ] {
         let _ = writeln!(m, "![{cap}]({f})\n");
     }
+    let _ = writeln!(m, "## Findings (generated from the numbers above)\n");
+    let _ = writeln!(m, "{}\n", findings(r));
+    if !r.fidelity.is_empty() {
+        m.push_str(&fidelity_markdown(r));
+    }
+    if !r.failures.is_empty() {
+        let _ = writeln!(m, "Trackers that could not run:\n");
+        for f in &r.failures {
+            let _ = writeln!(m, "- {f}");
+        }
+        m.push('\n');
+    }
+    let _ = writeln!(
+        m,
+        "\n## Per-α results\n\n<details><summary>{} rows: every α, enhancement and tracker \
+         (also in sweep.csv)</summary>\n",
+        r.rows.len()
+    );
+    let _ = writeln!(
+        m,
+        "| α | denoise | tracker | p2p (px) | expected (px) | error (%) | TRAC |"
+    );
+    let _ = writeln!(m, "|---|---|---|---|---|---|---|");
+    for x in &r.rows {
+        let _ = writeln!(
+            m,
+            "| {} | {} | {} | {:.3} | {:.3} | {:.2} | {:.4} |",
+            x.alpha, x.denoise, x.tracker, x.p2p_px, x.expected_px, x.error_pct, x.trac
+        );
+    }
+    let _ = writeln!(m, "\n</details>");
+    let _ = writeln!(
+        m,
+        "\nΔE of the slice power spectra against α = 0 (Fig. 8): {}\n",
+        delta_e
+            .iter()
+            .map(|(a, e)| format!("α = {a}: {e:.3}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     m
 }
 
@@ -697,7 +765,7 @@ fn fidelity_markdown(r: &SweepResult) -> String {
     let alphas: Vec<f64> = r.alphas.iter().cloned().filter(|a| *a > 0.0).collect();
     let _ = write!(
         m,
-        "| pyramid | octaves | grid | denoise | tracker | ψ | R² | ψ_self | |ψ−1| |"
+        "| pyramid | octaves | grid | denoise | tracker | ψ | R² | ψ_self | \\|ψ−1\\| |"
     );
     for a in &alphas {
         let _ = write!(m, " α={a} |");
@@ -965,6 +1033,46 @@ pub fn write_comparison(
             .unwrap_or_default()
             .as_bytes(),
     )?;
+    // Measured / expected against α for every method and tracker in one figure.
+    {
+        let alphas = &results[0].alphas;
+        let mut series = vec![Series::new(
+            "faithful (1)",
+            alphas.clone(),
+            vec![1.0; alphas.len()],
+            Style::Dashed,
+        )
+        .with_look(REFERENCE_LOOK)];
+        for (k, r) in results.iter().enumerate() {
+            for t in r
+                .fits
+                .iter()
+                .filter(|f| f.denoise == "none")
+                .map(|f| &f.tracker)
+            {
+                let (x, y): (Vec<f64>, Vec<f64>) = r
+                    .rows
+                    .iter()
+                    .filter(|x| &x.tracker == t && x.denoise == "none" && x.alpha > 0.0)
+                    .map(|x| (x.alpha, ratio(x)))
+                    .unzip();
+                series.push(
+                    Series::new(format!("{}, {t}", r.magnification), x, y, Style::LinePoints)
+                        .with_look(variant_look(k, t)),
+                );
+            }
+        }
+        let path = dir.join("fidelity_methods.png");
+        plots::line_plot(
+            &path,
+            "Measured / expected magnified motion per method (no enhancement)",
+            "magnification factor α",
+            "measured / expected",
+            &series,
+        )
+        .map_err(|e| plot_err(&path, e))?;
+        files.written.push("fidelity_methods.png".into());
+    }
     let md = comparison_markdown(results, notes);
     files.put("report.md", md.as_bytes())?;
     let names: Vec<&str> = results.iter().map(|r| r.magnification.as_str()).collect();
@@ -1011,6 +1119,10 @@ fn comparison_markdown(results: &[SweepResult], notes: &[String]) -> String {
         );
     }
     let _ = writeln!(m, "\n## Findings\n\n{}\n", comparison_findings(results));
+    let _ = writeln!(
+        m,
+        "![Measured / expected magnified motion against α, per method and tracker](fidelity_methods.png)\n"
+    );
     let _ = writeln!(m, "## Scaling factors by method\n");
     let _ = writeln!(m, "| method | tracking | denoise | ψ | R² | role |");
     let _ = writeln!(m, "|---|---|---|---|---|---|");

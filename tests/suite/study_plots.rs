@@ -304,3 +304,81 @@ fn heatmap_row_renders() {
     .unwrap();
     assert!(distinct_colours(&load(&p)) > 20);
 }
+
+/// Issue 38.3: the sweep's α figures colour the tracker and mark the enhancement: every
+/// series' (colour, marker, line) differs, "expected" is black and dashed, and a tracker keeps
+/// its colour (an enhancement its marker and line) across series. Read from the code that
+/// builds the figure's series (`alpha_series`) and the looks `line_plot` draws them with.
+#[test]
+fn sweep_figures_give_every_series_its_own_look() {
+    use phasemag::study::report::{alpha_series, REFERENCE_LOOK};
+    use phasemag::study::sweep::SweepRow;
+    let mut rows = Vec::new();
+    for denoise in ["none", "wiener", "tvd"] {
+        for tracker in ["centroid", "centroid-weighted", "klt", "phase"] {
+            for alpha in [0.0, 4.0, 8.0] {
+                rows.push(SweepRow {
+                    magnification: "eulerian".into(),
+                    alpha,
+                    denoise: denoise.into(),
+                    tracker: tracker.into(),
+                    p2p_px: 1.0 + alpha,
+                    expected_px: 1.0 + alpha,
+                    error_pct: 0.0,
+                    trac: 1.0,
+                });
+            }
+        }
+    }
+    let series = alpha_series(&rows, &|x| x.p2p_px, true);
+    assert_eq!(series.len(), 13);
+    let drawn = looks(&series);
+    let unique: HashSet<_> = drawn.iter().collect();
+    assert_eq!(unique.len(), drawn.len(), "{drawn:?}");
+    assert_eq!(series[0].name, "expected (Eq. 21)");
+    assert_eq!(drawn[0], REFERENCE_LOOK);
+    assert_eq!((drawn[0].colour, drawn[0].line), ([0, 0, 0], Line::Dashed));
+    assert!(drawn[1..].iter().all(|l| l.colour != [0, 0, 0]));
+    for (s, l) in series.iter().zip(&drawn).skip(1) {
+        let (tracker, denoise) = s.name.split_once(", ").unwrap();
+        for (s2, l2) in series.iter().zip(&drawn).skip(1) {
+            let (t2, d2) = s2.name.split_once(", ").unwrap();
+            assert_eq!(
+                tracker == t2,
+                l.colour == l2.colour,
+                "{} / {}",
+                s.name,
+                s2.name
+            );
+            assert_eq!(
+                denoise == d2,
+                (l.marker, l.line) == (l2.marker, l2.line),
+                "{} / {}",
+                s.name,
+                s2.name
+            );
+        }
+    }
+    // The figure draws (nine series of the beam's report and more) and a repeated look is
+    // refused rather than drawn.
+    let (_keep, dir) = out_dir();
+    let path = dir.join("p2p_looks.png");
+    line_plot(&path, "p2p", "α", "px", &series).unwrap();
+    assert!(distinct_colours(&load(&path)) > 5);
+    let twice = [series[1].clone(), series[1].clone()];
+    let err = line_plot(&dir.join("twice.png"), "t", "x", "y", &twice).unwrap_err();
+    assert!(err.contains("drawn alike"), "{err}");
+    // Defaults never repeat either, past the palette's length.
+    let many: Vec<Series> = (0..20)
+        .map(|i| {
+            Series::new(
+                format!("s{i}"),
+                vec![0.0, 1.0],
+                vec![i as f64; 2],
+                Style::Line,
+            )
+        })
+        .collect();
+    let l = looks(&many);
+    assert_eq!(l.iter().collect::<HashSet<_>>().len(), 20);
+}

@@ -84,6 +84,15 @@ fn reduced_sweep_writes_a_consistent_report() {
     let figures = md.matches("![").count();
     assert!(figures >= 5 && html.matches("src=\"data:image/png;base64,").count() == figures);
     assert!(html.contains("Findings") && html.contains("<table>"));
+    assert_tables_render(&md, &html);
+    // Figures and the Table 2 layout first; the long per-α table after them, folded.
+    let at = |s: &str| {
+        md.find(s)
+            .unwrap_or_else(|| panic!("report.md lacks {s:?}"))
+    };
+    assert!(at("Table 2 layout") < at("## Figures") && at("## Figures") < at("## Per-α results"));
+    assert!(at("## Figures") < at("## Fidelity by pyramid"));
+    assert!(html.contains("<details><summary>"));
     crate::modes::browser_check(&out.join("report.html"), &tmp.path().join("sweep.png"));
 
     // Recompute ψ and R² from sweep.csv.
@@ -134,6 +143,26 @@ fn reduced_sweep_writes_a_consistent_report() {
         checked += 1;
     }
     assert!(checked >= 6, "only {checked} fits");
+}
+
+/// Issue 38.4: every Markdown table of `md` is a table in `html`: as many `<table>`s as the
+/// Markdown has delimiter rows, and no paragraph that starts with `|` (a table left as text).
+pub fn assert_tables_render(md: &str, html: &str) {
+    let tables = md.lines().filter(|l| l.starts_with("|---")).count();
+    assert_eq!(
+        html.matches("<table>").count(),
+        tables,
+        "tables in the page"
+    );
+    let mut rest = html;
+    while let Some(i) = rest.find("<p>") {
+        rest = &rest[i + 3..];
+        assert!(
+            !rest.trim_start().starts_with('|'),
+            "a paragraph of table text: {}",
+            &rest[..rest.len().min(120)]
+        );
+    }
 }
 
 /// The fidelity study: every (bank, depth) variant reported, deeper pyramids measure closer to
