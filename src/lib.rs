@@ -32,8 +32,10 @@
 //! ([`metrics`]), and to run the whole α-sweep study ([`study`]).
 
 pub mod bench;
+pub mod colour;
 pub mod denoise;
 pub mod error;
+pub mod eulerian;
 pub mod fft;
 pub mod field;
 pub mod frame;
@@ -44,7 +46,9 @@ pub mod magnify;
 pub mod metrics;
 pub mod modes;
 pub mod observe;
+pub mod params;
 pub mod phase;
+pub mod plots;
 pub mod pyramid;
 pub mod shaders;
 pub mod study;

@@ -607,7 +607,7 @@ pub fn denoise_recording(
     for t in 0..info.frames {
         let f = src.read_frame(t)?;
         let (y, iq) = if f.channels == 3 {
-            let [y, i, q] = crate::magnify::colour::rgb_to_yiq(&f.data);
+            let [y, i, q] = crate::colour::rgb_to_yiq(&f.data);
             (y, Some((i, q)))
         } else {
             (f.luma(), None)
@@ -623,7 +623,7 @@ pub fn denoise_recording(
                 width: f.width,
                 height: f.height,
                 channels: 3,
-                data: crate::magnify::colour::yiq_to_rgb(&y2, &i, &q),
+                data: crate::colour::yiq_to_rgb(&y2, &i, &q),
             },
             None => crate::Frame::grey(f.width, f.height, y2),
         };

@@ -24,8 +24,10 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 
 pub mod limits;
+mod reflect;
 
 pub use limits::{AdapterClass, DeviceLimits};
+pub use reflect::check_bindings;
 
 /// How a [`Gpu`] is opened and run: the caller's choices (the library reads no environment
 /// variable for these; adapter selection keeps `WGPU_BACKEND` / `WGPU_ADAPTER_NAME`).
@@ -35,7 +37,7 @@ pub struct GpuOptions {
     /// pass per dispatch, which itself costs time).
     pub time_dispatches: bool,
     /// Check every kernel's bindings by naga reflection when it is built (see
-    /// [`crate::shaders::check_bindings`]); tests turn this on.
+    /// [`check_bindings`]); tests turn this on.
     pub validate_kernels: bool,
     /// A directory to keep compiled pipelines in (one file per adapter and driver, loaded
     /// when the `Gpu` opens, written by [`Gpu::save_pipeline_cache`]), where the adapter
@@ -807,7 +809,7 @@ impl Gpu {
         }
         let wgsl = src.wgsl();
         if self.options.validate_kernels {
-            crate::shaders::check_bindings(src).map_err(Error::gpu)?;
+            check_bindings(src).map_err(Error::gpu)?;
         }
         let accesses: Vec<Access> = src.bindings.iter().map(|b| b.access).collect();
         let mut k = self.build_kernel(&src.label, &wgsl, &accesses, Some(src))?;

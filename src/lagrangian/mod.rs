@@ -58,7 +58,8 @@ use crate::fft::FftEngine;
 use crate::field::{FieldOptions, PhaseField};
 use crate::frame::Frame;
 use crate::gpu::{Access, Batch, BindingDecl, Bindings, Gpu, GpuBuffer, Kernel, KernelSource};
-use crate::magnify::{MagnifyParams, Temporal};
+pub use crate::params::FieldSpec;
+use crate::params::{Magnification, MagnifyParams, Temporal};
 use crate::pyramid::{Pyramid, PyramidSpec};
 use crate::shaders::{self, Const};
 use crate::temporal::{Butterworth, ButterworthState};
@@ -92,43 +93,6 @@ pub struct SpreadSummary {
     /// Nodes whose spread exceeds it (windows holding more than one motion: motion
     /// boundaries, occlusions, noise).
     pub over: usize,
-}
-
-/// How the displacement field is sampled.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct FieldSpec {
-    /// Grid step between field nodes, frame px (1 = every pixel).
-    pub step_px: usize,
-    /// Half-width of each node's measurement window, frame px.
-    pub radius_px: f64,
-}
-
-impl Default for FieldSpec {
-    fn default() -> Self {
-        FieldSpec {
-            step_px: 8,
-            radius_px: 16.0,
-        }
-    }
-}
-
-impl FieldSpec {
-    /// Check the spec; the error names the option.
-    pub fn validate(&self) -> Result<()> {
-        if !(1..=64).contains(&self.step_px) {
-            return Err(Error::param(
-                "field-step",
-                format!("must be 1 to 64 px, got {}", self.step_px),
-            ));
-        }
-        if !(self.radius_px.is_finite() && (2.0..=64.0).contains(&self.radius_px)) {
-            return Err(Error::param(
-                "field-radius",
-                format!("must be 2 to 64 px, got {}", self.radius_px),
-            ));
-        }
-        Ok(())
-    }
 }
 
 /// Host twin of WGSL `WarpParams` (`shaders/lagrangian_warp.wgsl`).
@@ -450,8 +414,8 @@ impl<'g> LagrangianMagnifier<'g> {
     ) -> Result<LagrangianMagnifier<'g>> {
         params.validate()?;
         let spec = match params.magnification {
-            crate::magnify::Magnification::Lagrangian(s) => s,
-            crate::magnify::Magnification::Eulerian => FieldSpec::default(),
+            Magnification::Lagrangian(s) => s,
+            Magnification::Eulerian => FieldSpec::default(),
         };
         let (w, h, planes) = (reference.width, reference.height, reference.channels);
         let plan = LagrangianPlan::new(w, h, planes, params, &spec, frames)?;

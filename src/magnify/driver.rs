@@ -11,8 +11,8 @@
 
 use std::path::{Path, PathBuf};
 
-use super::colour::{rgb_to_yiq, yiq_to_rgb};
 use super::{EngineConfig, Magnifier, MagnifyParams, FRAMES_IN_FLIGHT};
+use crate::colour::{rgb_to_yiq, yiq_to_rgb};
 use crate::denoise::Denoise;
 use crate::error::{Error, Result};
 use crate::fft::FftEngine;

@@ -190,7 +190,7 @@ pub fn write_gabor_error(
     crate::util::write_atomic(output, csv.as_bytes())?;
     let png = output.with_extension("png");
     let tmp = png.with_extension("partial.png");
-    use crate::study::plots::{line_plot, Series, Style};
+    use crate::plots::{line_plot, Series, Style};
     line_plot(
         &tmp,
         &format!("Gabor-shift L1 error (Eq. 7), σ = {sigma} px, ω₀ = {omega0} cycles/px"),

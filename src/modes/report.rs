@@ -20,7 +20,7 @@ use crate::error::{Error, Result};
 use crate::frame::Frame;
 use crate::html::{data_uri, escape as esc};
 use crate::observe::Observer;
-use crate::study::plots::{self, Series, Style};
+use crate::plots::{self, Series, Style};
 
 fn perr(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::input(path, format!("cannot draw: {e}"))

@@ -214,6 +214,67 @@ impl std::fmt::Display for Depth {
     }
 }
 
+/// How frames are extended before the pyramid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PadMode {
+    /// No padding (the reference method: the frame is periodic).
+    #[default]
+    None,
+    /// Zeros outside the frame.
+    Zero,
+    /// Half-sample symmetric reflection (`dcba|abcd|dcba`).
+    Reflect,
+    /// The edge pixel repeated (`aaaa|abcd|dddd`).
+    Replicate,
+}
+
+impl PadMode {
+    /// Name as on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            PadMode::None => "none",
+            PadMode::Zero => "zero",
+            PadMode::Reflect => "reflect",
+            PadMode::Replicate => "replicate",
+        }
+    }
+
+    pub(super) fn code(self) -> u32 {
+        match self {
+            PadMode::None => 0,
+            PadMode::Zero => 1,
+            PadMode::Reflect => 2,
+            PadMode::Replicate => 3,
+        }
+    }
+}
+
+impl std::str::FromStr for PadMode {
+    type Err = Error;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.trim() {
+            "none" => Ok(PadMode::None),
+            "zero" => Ok(PadMode::Zero),
+            "reflect" => Ok(PadMode::Reflect),
+            "replicate" | "edge" => Ok(PadMode::Replicate),
+            o => Err(Error::param(
+                "pad",
+                format!("unknown padding {o:?}: use reflect, replicate, zero or none"),
+            )),
+        }
+    }
+}
+
+/// Padding request.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+pub struct Pad {
+    /// Extension.
+    pub mode: PadMode,
+    /// Margin per side, px; `None` = the automatic rule (module docs).
+    pub margin_px: Option<usize>,
+}
+
 /// What to build: bank, orientations, depth.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct PyramidSpec {
@@ -223,9 +284,9 @@ pub struct PyramidSpec {
     pub orientations: Option<usize>,
     /// Pyramid height.
     pub depth: Depth,
-    /// Padding of the frame before the pyramid ([`crate::pyramid::pad`]).
+    /// Padding of the frame before the pyramid (planned by [`super::pad::PadPlan`]).
     #[serde(default)]
-    pub pad: crate::pyramid::pad::Pad,
+    pub pad: Pad,
 }
 
 impl PyramidSpec {
@@ -864,28 +925,6 @@ impl FilterBank {
             })?,
         };
         Ok(ht)
-    }
-
-    /// The bank for `height × width` frames padded as `spec.pad` asks: built on the padded grid
-    /// with the depth resolved against the frame itself (so `ref+2` means two octaves more than
-    /// the frame's own reference rule). Without padding this is [`FilterBank::new`].
-    pub fn for_frame(
-        height: usize,
-        width: usize,
-        spec: &PyramidSpec,
-    ) -> Result<(FilterBank, crate::pyramid::pad::PadPlan)> {
-        let plan = crate::pyramid::pad::PadPlan::new(height, width, spec)?;
-        if !plan.is_padded() {
-            let bank = FilterBank::new(height, width, spec)?;
-            let plan = crate::pyramid::pad::PadPlan::none(height, width, bank.octaves);
-            return Ok((bank, plan));
-        }
-        let inner = PyramidSpec {
-            depth: Depth::Levels(plan.octaves.max(1)),
-            ..*spec
-        };
-        let bank = FilterBank::new(plan.padded_height, plan.padded_width, &inner)?;
-        Ok((bank, plan))
     }
 
     fn build(grid: &Grid, kind: Pyramid, kk: usize, ht: usize) -> Result<FilterBank> {

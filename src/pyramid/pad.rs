@@ -17,71 +17,35 @@
 //! px (16 px is the least margin per side), then to the next FFT-friendly size; the frame sits
 //! in the middle. An explicit margin (`--pad-px`) replaces the rule.
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use super::filters::{max_height, reference_height, Depth, FilterBank, PyramidSpec};
+pub use super::filters::{Pad, PadMode};
 use crate::error::{Error, Result};
 use crate::fft::next_fast_len;
 
-/// How frames are extended before the pyramid.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
-pub enum PadMode {
-    /// No padding (the reference method: the frame is periodic).
-    #[default]
-    None,
-    /// Zeros outside the frame.
-    Zero,
-    /// Half-sample symmetric reflection (`dcba|abcd|dcba`).
-    Reflect,
-    /// The edge pixel repeated (`aaaa|abcd|dddd`).
-    Replicate,
-}
-
-impl PadMode {
-    /// Name as on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            PadMode::None => "none",
-            PadMode::Zero => "zero",
-            PadMode::Reflect => "reflect",
-            PadMode::Replicate => "replicate",
+impl FilterBank {
+    /// The bank for `height × width` frames padded as `spec.pad` asks: built on the padded grid
+    /// with the depth resolved against the frame itself (so `ref+2` means two octaves more than
+    /// the frame's own reference rule). Without padding this is [`FilterBank::new`].
+    pub fn for_frame(
+        height: usize,
+        width: usize,
+        spec: &PyramidSpec,
+    ) -> Result<(FilterBank, PadPlan)> {
+        let plan = PadPlan::new(height, width, spec)?;
+        if !plan.is_padded() {
+            let bank = FilterBank::new(height, width, spec)?;
+            let plan = PadPlan::none(height, width, bank.octaves);
+            return Ok((bank, plan));
         }
+        let inner = PyramidSpec {
+            depth: Depth::Levels(plan.octaves.max(1)),
+            ..*spec
+        };
+        let bank = FilterBank::new(plan.padded_height, plan.padded_width, &inner)?;
+        Ok((bank, plan))
     }
-
-    fn code(self) -> u32 {
-        match self {
-            PadMode::None => 0,
-            PadMode::Zero => 1,
-            PadMode::Reflect => 2,
-            PadMode::Replicate => 3,
-        }
-    }
-}
-
-impl std::str::FromStr for PadMode {
-    type Err = Error;
-    fn from_str(s: &str) -> Result<Self> {
-        match s.trim() {
-            "none" => Ok(PadMode::None),
-            "zero" => Ok(PadMode::Zero),
-            "reflect" => Ok(PadMode::Reflect),
-            "replicate" | "edge" => Ok(PadMode::Replicate),
-            o => Err(Error::param(
-                "pad",
-                format!("unknown padding {o:?}: use reflect, replicate, zero or none"),
-            )),
-        }
-    }
-}
-
-/// Padding request.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-pub struct Pad {
-    /// Extension.
-    pub mode: PadMode,
-    /// Margin per side, px; `None` = the automatic rule (module docs).
-    pub margin_px: Option<usize>,
 }
 
 /// Least automatic margin per side, px.

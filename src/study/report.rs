@@ -5,10 +5,10 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::plots::{self, Line, Look, Marker, Series, Style};
 use super::sweep::{SweepResult, SweepRow};
 use crate::error::{Error, Result};
 use crate::metrics;
+use crate::plots::{self, Line, Look, Marker, Series, Style};
 use crate::util::write_atomic;
 
 /// The paper's Table 2 (synthetic): (denoise, tracker, ψ, R²).

@@ -19,6 +19,7 @@ mod long_stream;
 mod magnify_gpu;
 mod metrics;
 mod modes;
+mod module_graph;
 mod one_sided;
 mod padding;
 mod pipeline;
