@@ -7,12 +7,13 @@ CARGO ?= cargo
 export XDG_RUNTIME_DIR ?= /tmp/phasemag-xdg
 BIN := target/release/phasemag
 
-.PHONY: demo demo-real test test-slurm test-long test-python setup setup-tools gpu-driver build bench
+.PHONY: demo demo-real docs-images test test-slurm test-long test-python setup setup-tools gpu-driver build bench
 
-# The built-in Table 1 study, sized to finish on a 2-core machine with the software driver
-# (lavapipe) in under 15 minutes; the report says what was reduced. On a real GPU, try
-# `target/release/phasemag sweep -o report/` for the full 1000×500, 125-frame clip.
-DEMO_ARGS ?= --scale 0.5 --frames 25 --max-iter 30 --alphas 0:12:2 --depths auto,ref
+# The built-in Table 1 study through both magnification methods side by side, sized to finish
+# on a 2-core machine with the software driver (lavapipe) in under 10 minutes; the report says
+# what was reduced. On a real GPU, try `target/release/phasemag sweep -o report/
+# --magnifications eulerian,lagrangian` for the full 1000×500, 125-frame clip.
+DEMO_ARGS ?= --scale 0.5 --frames 25 --max-iter 20 --alphas 0:12:3 --depths auto,ref --magnifications eulerian,lagrangian
 
 # Install the software Vulkan driver (lavapipe) when phasemag finds no GPU adapter.
 gpu-driver: build
@@ -49,13 +50,17 @@ build:
 demo: setup
 	$(BIN) info
 	$(BIN) sweep -o report/ $(DEMO_ARGS)
-	@echo "phasemag: the report is in report/report.md"
+	@echo "phasemag: the report is in report/report.html (each method's in report/eulerian/ and report/lagrangian/)"
 
 # The same study on a real recording: the vibrating beam (≈ 18 Hz at 150 fps effective),
 # ROI on the beam's edges.
 demo-real: setup
 	$(BIN) sweep ../shared/data/data_showcase.cih -o report-real/ --roi 300,4,200,24 --axis y --band 15,21 --max-iter 30
 	@echo "phasemag: the report is in report-real/report.md"
+
+# The README's pictures (docs/img/beam_*), remade from ../shared/data.
+docs-images: setup
+	bash docs/make-images.sh
 
 # The suite is one test binary (tests/suite); the two tests that watch this process's memory
 # run on their own afterwards, so other tests' allocations do not disturb them.

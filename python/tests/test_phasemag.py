@@ -178,8 +178,15 @@ def test_sweep_returns_its_tables(tmp_path):
     assert set(r["sweep"]["magnification"]) == {"eulerian", "lagrangian"}
     assert set(r["fits"]["role"]) == {"independent", "consistency check"}
     # The Lagrangian report says where its displacement field holds more than one motion.
-    assert "lagrangian: the displacement field over the ROI has a median motion spread" in Path(
-        r["report"], "report.md").read_text()
+    report = Path(r["report"], "report.md").read_text()
+    assert "- Lagrangian: the displacement field over the ROI has a median motion spread" in report
+    # Every Markdown table is a table in the page (issue 38.4): as many <table>s as delimiter
+    # rows, and no paragraph of table text.
+    page = Path(r["report"], "report.html").read_text()
+    assert page.count("<table>") == sum(l.startswith("|---") for l in report.splitlines())
+    assert "<p>|" not in page.replace("<p>\n", "<p>")
+    # The methods' fidelity figure, embedded.
+    assert 'src="fidelity_methods.png"' not in page and 'src="data:image/png;base64,' in page
     spread = json.loads(Path(r["report"], "lagrangian", "summary.json").read_text())["field_spread"]
     # Over the whole clip, and the flat square's nodes each see one motion.
     assert spread["frames"] == 25 and spread["nodes"] > 0 and spread["over"] == 0

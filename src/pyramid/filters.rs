@@ -140,7 +140,7 @@ pub enum Depth {
     Extra(usize),
     /// The largest `ht` for which every band keeps support.
     Max,
-    /// The default of the command line, chosen by measurement (issue 9, README "Fidelity"):
+    /// The default of the command line, chosen by measurement (issue 9, docs/fidelity.md):
     /// the reference rule plus [`AUTO_EXTRA_OCTAVES`] octaves, capped at [`Depth::Max`] of the
     /// grid. On the Table 1 synthetic it brings ψ from 1.07-1.46 (reference depth) to
     /// 0.92-1.20 depending on bank and tracker, and to 1.000 with phase-based tracking.

@@ -1174,7 +1174,7 @@ fn comparison_markdown(results: &[SweepResult], notes: &[String]) -> String {
     if results.len() >= 2 {
         let _ = writeln!(
             m,
-            "\n## Agreement between the methods\n\nTRAC (Eq. 23) between the tracked histories of {} and {} at each α (no enhancement): 1 = the same motion, shape and phase.\n",
+            "\n## Agreement between the methods\n\nTRAC (Eq. 23) between the tracked histories of {} and {} at each α (no enhancement): 1 = the same motion, shape and phase.\n\n<details><summary>Per α and tracker</summary>\n",
             results[0].magnification, results[1].magnification
         );
         let _ = writeln!(m, "| α | tracker | TRAC |\n|---|---|---|");
@@ -1192,6 +1192,7 @@ fn comparison_markdown(results: &[SweepResult], notes: &[String]) -> String {
                 }
             }
         }
+        let _ = writeln!(m, "\n</details>");
     }
     let _ = writeln!(m, "\n## Side by side\n");
     let _ = writeln!(
@@ -1295,10 +1296,15 @@ fn comparison_findings(results: &[SweepResult]) -> String {
                 .collect::<String>()
         ));
     }
-    let mut s = out.join("; ");
-    if let Some(c) = s.get_mut(0..1) {
-        c.make_ascii_uppercase();
-    }
-    s.push('.');
-    s
+    // One bullet per finding, each a sentence.
+    out.iter()
+        .map(|f| {
+            let mut f = f.clone();
+            if let Some(c) = f.get_mut(0..1) {
+                c.make_ascii_uppercase();
+            }
+            format!("- {f}.")
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
 }

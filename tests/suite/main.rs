@@ -12,6 +12,7 @@ mod cli_info;
 mod cpu_reference;
 mod denoise_gpu;
 mod denoise_shaders;
+mod docs;
 mod faults;
 mod fft_gpu;
 mod lagrangian;

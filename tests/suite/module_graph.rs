@@ -116,7 +116,10 @@ fn module_edges(src: &Path) -> BTreeSet<(String, String)> {
 fn no_two_modules_import_each_other() {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
     let edges = module_edges(&src);
-    for (a, b) in [("eulerian", "pyramid"), ("pyramid::pad", "pyramid::filters")] {
+    for (a, b) in [
+        ("eulerian", "pyramid"),
+        ("pyramid::pad", "pyramid::filters"),
+    ] {
         assert!(
             edges.contains(&(a.into(), b.into())),
             "the scan finds the crate's edges ({a} → {b}): {edges:?}"

@@ -60,7 +60,7 @@ pub struct PyramidArgs {
     #[arg(long)]
     pub orientations: Option<usize>,
     /// Pyramid height in octaves: auto (default: the reference rule floor(log2(min(H, W))) − 2
-    /// plus 2, capped at the deepest with support; chosen by measurement, see README), ref (the
+    /// plus 2, capped at the deepest with support; chosen by measurement, see docs/fidelity.md), ref (the
     /// reference rule), max (deepest with support), a number, or +N (N octaves over ref; pad
     /// small frames for room).
     #[arg(long, visible_alias = "levels")]
@@ -215,7 +215,7 @@ pub struct MagnifyArgs {
     #[arg(long, default_value_t = 2048, help_heading = "Magnification")]
     pub max_state_mib: u64,
     /// Storage of the Butterworth filter state on the GPU: f32, or f16 (half the memory and
-    /// traffic; see README for its measured accuracy cost).
+    /// traffic; docs/performance.md has its measured cost and accuracy).
     #[arg(
         long,
         value_enum,
